@@ -1,0 +1,89 @@
+//! `gestadapt check-representation FILE --corpus NAME [--fps F] [--json]`.
+
+use clap::Args;
+use gestadapt::check::check_representation;
+use gestadapt::load::{load, LoadError};
+
+use super::{find_spec, print_json, SourceArgs};
+
+#[derive(Args, Debug)]
+pub struct CheckArgs {
+    #[command(flatten)]
+    source: SourceArgs,
+    /// Corpus spec: a built-in name (beat, trinity, zeggs) or a .toml path.
+    #[arg(long, value_name = "NAME")]
+    corpus: String,
+    /// Print the report as JSON on stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+pub fn run(args: CheckArgs) -> anyhow::Result<()> {
+    let spec = find_spec(&args.corpus)?;
+    let take = load(&args.source.file, &spec, args.source.fps)?;
+    for warning in &take.warnings {
+        log::warn!("{}: {warning}", take.path.display());
+    }
+    let report = check_representation(&take.recording_frames()).map_err(|(frame, source)| {
+        LoadError::Encode {
+            path: take.path.clone(),
+            frame,
+            source,
+        }
+    })?;
+    if args.json {
+        let row = |name: &str, s: gestadapt::check::Summary| {
+            [
+                (format!("{name}_mean"), s.mean),
+                (format!("{name}_max"), s.max),
+            ]
+        };
+        let mut map = serde_json::Map::new();
+        map.insert("file".into(), take.path.display().to_string().into());
+        map.insert("corpus".into(), spec.name.clone().into());
+        map.insert("fps".into(), take.frame_rate.effective.into());
+        map.insert("frames".into(), report.frames.into());
+        for (key, value) in [
+            row(
+                "palm_orientation_error_deg",
+                report.palm_orientation_error_deg,
+            ),
+            row(
+                "wrist_error_source_lengths_cm",
+                report.wrist_error_source_lengths_cm,
+            ),
+            row("arm_direction_error_deg", report.arm_direction_error_deg),
+            row(
+                "finger_direction_error_deg",
+                report.finger_direction_error_deg,
+            ),
+        ]
+        .into_iter()
+        .flatten()
+        {
+            map.insert(key, value.into());
+        }
+        return print_json(&map);
+    }
+    println!("file                         {}", take.path.display());
+    println!("frames (15 Hz)               {}", report.frames);
+    println!("                             mean          max");
+    for (name, s) in [
+        (
+            "palm orientation error (deg)",
+            report.palm_orientation_error_deg,
+        ),
+        (
+            "wrist error, source lengths (cm)",
+            report.wrist_error_source_lengths_cm,
+        ),
+        ("arm direction error (deg)", report.arm_direction_error_deg),
+        (
+            "finger direction error (deg)",
+            report.finger_direction_error_deg,
+        ),
+    ] {
+        println!("{name:<29}{:<14.6}{:.6}", s.mean, s.max);
+    }
+    Ok(())
+}

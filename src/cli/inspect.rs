@@ -1,0 +1,74 @@
+//! `gestadapt inspect FILE [--corpus NAME] [--fps F] [--json]`.
+
+use clap::Args;
+use gestadapt::inspect::inspect;
+
+use super::{find_spec, print_json, SourceArgs};
+
+#[derive(Args, Debug)]
+pub struct InspectArgs {
+    #[command(flatten)]
+    source: SourceArgs,
+    /// Corpus spec: a built-in name (beat, trinity, zeggs) or a .toml path.
+    /// Guessed from the skeleton when left out.
+    #[arg(long, value_name = "NAME")]
+    corpus: Option<String>,
+    /// Print the report as JSON on stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+pub fn run(args: InspectArgs) -> anyhow::Result<()> {
+    let spec = args.corpus.as_deref().map(find_spec).transpose()?;
+    let report = inspect(&args.source.file, spec.as_ref(), args.source.fps)?;
+    for warning in &report.warnings {
+        log::warn!("{}: {warning}", report.file.display());
+    }
+    if args.json {
+        return print_json(&report);
+    }
+    let fps = &report.fps;
+    let header_fps = fps.header.map_or("none".to_string(), |h| format!("{h}"));
+    println!("file        {}", report.file.display());
+    println!(
+        "corpus      {}{}",
+        report.corpus,
+        if report.corpus_guessed {
+            " (guessed from the skeleton)"
+        } else {
+            ""
+        }
+    );
+    println!("format      {}", report.format);
+    println!(
+        "fps         {} (from {:?}; header {header_fps}, corpus default {})",
+        fps.effective, fps.source, fps.corpus_default
+    );
+    let declared = report
+        .declared_frames
+        .map_or(String::new(), |d| format!(" (header declares {d})"));
+    println!(
+        "frames      {}{declared}, {} at 15 Hz",
+        report.frames, report.frames_15hz
+    );
+    println!("duration    {:.2} s", report.duration_s);
+    println!(
+        "skeleton    {} joints, {} End Sites, {} channels, rotation order {}",
+        report.source_joints,
+        report.end_sites,
+        report.channels,
+        report.rotation_orders.join("/")
+    );
+    println!(
+        "unified     {} of 38 joints found",
+        report.joints_found.len()
+    );
+    for missing in &report.joints_missing {
+        println!(
+            "  missing   {} (source joint `{}`)",
+            missing.unified, missing.source
+        );
+    }
+    println!("unmapped    {}", report.unmapped_source_joints.join(" "));
+    Ok(())
+}

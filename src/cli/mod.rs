@@ -1,0 +1,126 @@
+//! Subcommand arguments (clap derive, one `Args` struct per subcommand) and
+//! the dispatch to each subcommand's `run`.
+
+mod check_representation;
+mod convert;
+mod inspect;
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::Context;
+use clap::{Args, Parser, Subcommand};
+use gestadapt::spec::{CorpusSpec, SpecError};
+
+/// Rebuilds a workspace-conditioned co-speech gesture dataset from BEAT,
+/// SHOW, Streamer, TED-Expressive, Trinity and ZEGGS, and inspects, converts
+/// and checks single recordings.
+#[derive(Parser, Debug)]
+#[command(name = "gestadapt", version, about, propagate_version = true)]
+pub struct Cli {
+    #[command(subcommand)]
+    command: Command,
+    /// More log output on stderr (-v info, -vv debug).
+    #[arg(short, long, action = clap::ArgAction::Count, global = true)]
+    verbose: u8,
+    /// Only errors on stderr.
+    #[arg(short, long, global = true)]
+    quiet: bool,
+}
+
+impl Cli {
+    pub fn log_level(&self) -> log::LevelFilter {
+        match (self.quiet, self.verbose) {
+            (true, _) => log::LevelFilter::Error,
+            (false, 0) => log::LevelFilter::Warn,
+            (false, 1) => log::LevelFilter::Info,
+            (false, _) => log::LevelFilter::Debug,
+        }
+    }
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Describe one recording: corpus, frame rates, frames, duration, and
+    /// which unified joints its skeleton has.
+    Inspect(inspect::InspectArgs),
+    /// Convert one recording into a 15 Hz motion file (Parquet).
+    Convert(convert::ConvertArgs),
+    /// Measure how well the 123-D representation keeps a recording's geometry.
+    CheckRepresentation(check_representation::CheckArgs),
+}
+
+/// The recording and how to read it, shared by the single-file subcommands.
+#[derive(Args, Debug)]
+struct SourceArgs {
+    /// The recording (a native corpus file, e.g. a BVH take).
+    file: PathBuf,
+    /// Frame rate of the file, overriding its header and the corpus default.
+    #[arg(long, value_name = "F", value_parser = positive_fps)]
+    fps: Option<f64>,
+}
+
+fn positive_fps(text: &str) -> Result<f64, String> {
+    match text.parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
+        _ => Err(format!("`{text}` is not a positive frame rate")),
+    }
+}
+
+/// A usage or configuration error (exit code 2) found after parsing.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+struct UsageError(String);
+
+/// Exit code for an error: 2 for usage and configuration, 1 otherwise.
+pub fn exit_code(err: &anyhow::Error) -> u8 {
+    let usage = err
+        .chain()
+        .any(|e| e.is::<SpecError>() || e.is::<UsageError>());
+    if usage {
+        2
+    } else {
+        1
+    }
+}
+
+fn find_spec(corpus: &str) -> anyhow::Result<CorpusSpec> {
+    CorpusSpec::find(corpus).with_context(|| format!("corpus spec `{corpus}`"))
+}
+
+/// The resolved corpus spec as JSON, for `--print-config`.
+fn spec_json(spec: &CorpusSpec, fps: Option<f64>) -> serde_json::Value {
+    let joints: serde_json::Map<String, serde_json::Value> = gestadapt::skeleton::JOINT_NAMES
+        .iter()
+        .zip(&spec.joints)
+        .map(|(unified, source)| (unified.to_string(), source.clone().into()))
+        .collect();
+    let rows: Vec<Vec<f64>> = (0..3)
+        .map(|r| (0..3).map(|c| spec.to_canonical[(r, c)]).collect())
+        .collect();
+    serde_json::json!({
+        "corpus": spec.name,
+        "format": format!("{:?}", spec.format).to_lowercase(),
+        "fps_command_line": fps,
+        "fps_corpus_default": spec.default_fps,
+        "metres_per_unit": spec.metres_per_unit,
+        "rotation_order": spec.rotation_order,
+        "source_to_canonical_rows": rows,
+        "joints": joints,
+    })
+}
+
+fn print_json(value: &impl serde::Serialize) -> anyhow::Result<()> {
+    println!("{}", serde_json::to_string_pretty(value)?);
+    Ok(())
+}
+
+/// Runs the parsed command.
+pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
+    match cli.command {
+        Command::Inspect(args) => inspect::run(args),
+        Command::Convert(args) => convert::run(args),
+        Command::CheckRepresentation(args) => check_representation::run(args),
+    }?;
+    Ok(ExitCode::SUCCESS)
+}

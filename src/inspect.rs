@@ -1,0 +1,165 @@
+//! Describing one recording without converting it (`gestadapt inspect`):
+//! its corpus, frame rates, frame counts and which unified joints it has.
+
+use std::path::{Path, PathBuf};
+
+use serde::Serialize;
+
+use crate::bvh::{BvhError, BvhReader, Header};
+use crate::load::{bvh_header_warnings, frame_count_warning};
+use crate::resample::{FrameRate, Schedule};
+use crate::skeleton::JOINT_NAMES;
+use crate::spec::{builtin_names, CorpusSpec, SpecError};
+use crate::unify::{JointMap, MissingJoint};
+
+/// A unified joint and the source joint it comes from.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct FoundJoint {
+    pub unified: &'static str,
+    pub source: String,
+}
+
+/// What `inspect` reports about a recording.
+#[derive(Clone, Debug, Serialize)]
+pub struct Inspection {
+    pub file: PathBuf,
+    pub corpus: String,
+    /// True when no corpus was given and it was guessed from the skeleton.
+    pub corpus_guessed: bool,
+    pub format: &'static str,
+    pub fps: FrameRate,
+    /// Data frames at the native rate.
+    pub frames: u64,
+    pub declared_frames: Option<f64>,
+    pub duration_s: f64,
+    pub frames_15hz: u64,
+    /// Joints with channels, End Sites and channels per frame.
+    pub source_joints: usize,
+    pub end_sites: usize,
+    pub channels: usize,
+    /// Distinct rotation orders of the non-root joints, e.g. `["XYZ"]`.
+    pub rotation_orders: Vec<String>,
+    pub joints_found: Vec<FoundJoint>,
+    pub joints_missing: Vec<MissingJoint>,
+    /// Source joints no unified joint maps to (helpers, legs, props).
+    pub unmapped_source_joints: Vec<String>,
+    pub warnings: Vec<String>,
+}
+
+/// Why a recording cannot be inspected.
+#[derive(Debug, thiserror::Error)]
+pub enum InspectError {
+    #[error(transparent)]
+    Spec(#[from] SpecError),
+    #[error(transparent)]
+    Bvh(#[from] BvhError),
+}
+
+fn rotation_orders(header: &Header) -> Vec<String> {
+    let mut orders: Vec<String> = header
+        .joints
+        .iter()
+        .filter(|j| j.parent.is_some())
+        .map(|j| j.rotation_order())
+        .filter(|o| !o.is_empty())
+        .collect();
+    orders.sort();
+    orders.dedup();
+    orders
+}
+
+/// The built-in spec that fits a header best: most unified joints found, then
+/// the expected rotation order (BEAT, Trinity and ZEGGS share joint names but
+/// not Euler orders).
+fn guess_spec(header: &Header) -> Result<CorpusSpec, SpecError> {
+    let orders = rotation_orders(header);
+    let mut best: Option<((usize, bool), CorpusSpec)> = None;
+    for name in builtin_names() {
+        let spec = CorpusSpec::find(name)?;
+        let found = spec
+            .joints
+            .iter()
+            .filter(|j| header.joint_index(j).is_some())
+            .count();
+        let order_matches = spec
+            .rotation_order
+            .as_ref()
+            .is_some_and(|o| orders == [o.clone()]);
+        let score = (found, order_matches);
+        if best.as_ref().is_none_or(|(s, _)| score > *s) {
+            best = Some((score, spec));
+        }
+    }
+    Ok(best.expect("there are built-in specs").1)
+}
+
+/// Inspects a BVH recording. With no `spec`, the corpus is guessed.
+pub fn inspect(
+    path: &Path,
+    spec: Option<&CorpusSpec>,
+    fps: Option<f64>,
+) -> Result<Inspection, InspectError> {
+    let mut reader = BvhReader::open(path)?;
+    let header = reader.header().clone();
+    let (spec, corpus_guessed) = match spec {
+        Some(s) => (s.clone(), false),
+        None => (guess_spec(&header)?, true),
+    };
+    let mut values = vec![0.0; header.channel_count];
+    while reader.read_frame(&mut values)? {}
+    let frames = reader.frames_read();
+    let fps_resolved = FrameRate::resolve(fps, header.declared_fps(), spec.default_fps);
+    let mut warnings = bvh_header_warnings(&header, &spec);
+    warnings.extend(fps_resolved.disagreement());
+    warnings.extend(frame_count_warning(header.declared_frames, frames));
+    let (joints_found, joints_missing) = match JointMap::resolve(&spec, |n| header.joint_index(n)) {
+        Ok(_) => (
+            JOINT_NAMES
+                .iter()
+                .zip(&spec.joints)
+                .map(|(unified, source)| FoundJoint {
+                    unified,
+                    source: source.clone(),
+                })
+                .collect(),
+            Vec::new(),
+        ),
+        Err(missing) => {
+            let found = JOINT_NAMES
+                .iter()
+                .zip(&spec.joints)
+                .filter(|(u, _)| !missing.iter().any(|m| m.unified == **u))
+                .map(|(unified, source)| FoundJoint {
+                    unified,
+                    source: source.clone(),
+                })
+                .collect();
+            (found, missing)
+        }
+    };
+    let unmapped_source_joints = header
+        .joints
+        .iter()
+        .filter(|j| !j.is_end_site && !spec.joints.contains(&j.name))
+        .map(|j| j.name.clone())
+        .collect();
+    Ok(Inspection {
+        file: path.to_path_buf(),
+        corpus: spec.name.clone(),
+        corpus_guessed,
+        format: "bvh",
+        fps: fps_resolved,
+        frames,
+        declared_frames: header.declared_frames,
+        duration_s: frames as f64 / fps_resolved.effective,
+        frames_15hz: Schedule::new(fps_resolved.effective).output_frames(frames),
+        source_joints: header.joints.iter().filter(|j| !j.is_end_site).count(),
+        end_sites: header.joints.iter().filter(|j| j.is_end_site).count(),
+        channels: header.channel_count,
+        rotation_orders: rotation_orders(&header),
+        joints_found,
+        joints_missing,
+        unmapped_source_joints,
+        warnings,
+    })
+}

@@ -1,0 +1,19 @@
+//! gestadapt: rebuilds a workspace-conditioned co-speech gesture dataset from
+//! six motion corpora.
+//!
+//! Data flows one way. A format reader ([`bvh`]) yields source frames;
+//! [`load`] resamples them to 15 Hz ([`resample`]) and maps them onto the
+//! unified skeleton ([`skeleton`], [`unify`]) as a corpus spec says
+//! ([`spec`]); [`features`] encodes them into the 123-D representation, which
+//! [`motion_file`] stores and [`check`] measures.
+
+pub mod bvh;
+pub mod check;
+pub mod features;
+pub mod inspect;
+pub mod load;
+pub mod motion_file;
+pub mod resample;
+pub mod skeleton;
+pub mod spec;
+pub mod unify;
