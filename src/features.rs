@@ -138,31 +138,41 @@ fn vec3(features: &[f64], offset: usize) -> Vector3<f64> {
     Vector3::new(features[offset], features[offset + 1], features[offset + 2])
 }
 
-/// Decodes 123-D features into joint positions with spine3 at the origin, each
-/// bone of the given length.
+/// The world direction of the bone ending at each joint, as the features
+/// encode it (entry 0 unused): body directions as stored, finger directions
+/// turned out of their palm frame.
 ///
 /// Features need not be exactly unit or orthogonal (a model's output is not):
 /// directions are normalised and each palm frame re-orthogonalised first. A
-/// zero direction decodes to a zero-length bone rather than NaN.
-pub fn decode_with_lengths(features: &[f64; FEATURE_DIM], lengths: &BoneLengths) -> Joints {
-    let mut joints = [Vector3::zeros(); JOINT_COUNT];
+/// zero direction stays zero rather than becoming NaN.
+pub fn bone_directions(features: &[f64; FEATURE_DIM]) -> [Vector3<f64>; JOINT_COUNT] {
+    let mut directions = [Vector3::zeros(); JOINT_COUNT];
     let normalised = |v: Vector3<f64>| unit(v).unwrap_or_else(Vector3::zeros);
     for (k, &child) in BODY_BONES.iter().enumerate() {
-        let parent = PARENTS[child].expect("body bones have parents");
-        joints[child] = joints[parent] + normalised(vec3(features, 3 * k)) * lengths[child];
+        directions[child] = normalised(vec3(features, 3 * k));
     }
     for side in Side::BOTH {
         let p = palm_offset(side);
         let palm = frame_from_axes(vec3(features, p), vec3(features, p + 3))
             .unwrap_or_else(Matrix3::identity);
-        let start = HAND_START[side as usize];
         let o = finger_offset(side);
         for k in 0..HAND_JOINTS {
-            let child = start + k;
-            let parent = PARENTS[child].expect("finger joints have parents");
-            let world = palm * normalised(vec3(features, o + 3 * k));
-            joints[child] = joints[parent] + world * lengths[child];
+            directions[HAND_START[side as usize] + k] =
+                palm * normalised(vec3(features, o + 3 * k));
         }
+    }
+    directions
+}
+
+/// Decodes 123-D features into joint positions with spine3 at the origin, each
+/// bone of the given length (forward kinematics over [`bone_directions`]).
+pub fn decode_with_lengths(features: &[f64; FEATURE_DIM], lengths: &BoneLengths) -> Joints {
+    let directions = bone_directions(features);
+    let mut joints = [Vector3::zeros(); JOINT_COUNT];
+    // Parents precede children in the unified order.
+    for j in 1..JOINT_COUNT {
+        let parent = PARENTS[j].expect("every joint but spine3 has a parent");
+        joints[j] = joints[parent] + directions[j] * lengths[j];
     }
     debug_assert!(joints[SPINE3] == Vector3::zeros());
     joints
@@ -261,13 +271,20 @@ mod tests {
 
     #[test]
     fn decoded_directions_equal_encoded_ones() {
-        let features = encode(&t_pose()).unwrap();
-        let again = encode(&decode(&features)).unwrap();
-        // The body and finger directions pass through unchanged; the palm
-        // normal moves because index1 and pinky1 get canonical lengths.
-        for d in (0..21).chain(33..FEATURE_DIM) {
-            assert!((features[d] - again[d]).abs() < 1e-12, "dim {d}");
+        let mut pose = t_pose();
+        // Tilt one index finger so the canonical lengths move the palm normal.
+        pose[Side::Left.finger_joint(FINGER_INDEX, 0)].y += 0.02;
+        let features = encode(&pose).unwrap();
+        let decoded = decode(&features);
+        let encoded = bone_directions(&features);
+        for j in 1..JOINT_COUNT {
+            let d = (decoded[j] - decoded[PARENTS[j].unwrap()]).normalize();
+            assert!((d - encoded[j]).norm() < 1e-12, "joint {}", JOINT_NAMES[j]);
         }
+        // The palm normal itself is rebuilt from index1 and pinky1 at
+        // canonical lengths, so re-encoding moves it (the check's palm error).
+        let again = encode(&decoded).unwrap();
+        assert!((features[24..27].iter().zip(&again[24..27])).any(|(a, b)| (a - b).abs() > 1e-6));
     }
 
     #[test]

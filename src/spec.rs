@@ -250,7 +250,7 @@ mod tests {
 
     #[test]
     fn unknown_field_is_rejected() {
-        let text = format!("{}\nframerate = 3\n", include_str!("../loaders/zeggs.toml"));
+        let text = format!("framerate = 3\n{}", include_str!("../loaders/zeggs.toml"));
         let err = CorpusSpec::from_toml(&text, "zeggs.toml")
             .unwrap_err()
             .to_string();

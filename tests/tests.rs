@@ -1,1 +1,15 @@
+//! The one integration-test binary (STYLE rule 12): heavy dependencies link once.
+//!
+//! Tests that need the licensed samples in `../shared` skip loudly when it is
+//! absent and fail when `GESTADAPT_REQUIRE_SHARED=1` (as `.ci/run` sets);
+//! the Python oracles follow the same rule.
 
+mod bad_input;
+mod cli;
+mod common;
+mod oracle;
+mod representation;
+mod samples;
+mod schemas;
+mod synthetic;
+mod trinity;

@@ -407,11 +407,12 @@ mod tests {
 
     #[test]
     fn truncated_hierarchy_is_reported() {
+        // The cut leaves line 10 holding only its indentation: the end of the file.
         let text = &SMALL[..SMALL.find("End Site").unwrap()];
         assert_eq!(
             parse(text).unwrap_err(),
             (
-                9,
+                10,
                 ParseError::Truncated {
                     section: "hierarchy"
                 }

@@ -249,7 +249,8 @@ mod tests {
 
     #[test]
     fn short_line_is_an_error_naming_file_and_line() {
-        let mut r = reader(&TEXT.replace(" 4.0e+00\t5 6", "4 5")).unwrap();
+        let text = TEXT.replace(" 4.0e+00\t5 6", "4 5");
+        let mut r = reader(&text).unwrap();
         let mut v = [0.0; 3];
         r.read_frame(&mut v).unwrap();
         assert_eq!(
@@ -260,7 +261,8 @@ mod tests {
 
     #[test]
     fn nan_names_its_channel() {
-        let mut r = reader(&TEXT.replace("1 2 3", "1 nan 3")).unwrap();
+        let text = TEXT.replace("1 2 3", "1 nan 3");
+        let mut r = reader(&text).unwrap();
         let mut v = [0.0; 3];
         assert_eq!(
             r.read_frame(&mut v).unwrap_err().to_string(),

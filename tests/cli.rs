@@ -1,0 +1,183 @@
+//! The `gestadapt` binary: the acceptance commands, exit codes and the
+//! motion file as other Parquet readers see it.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+use gestadapt::features::decode;
+use gestadapt::motion_file::MotionFile;
+
+use crate::common::{python_has, shared, BEAT_SAMPLE, ZEGGS_SAMPLE};
+
+fn gestadapt(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_gestadapt"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+fn json(output: &Output) -> serde_json::Value {
+    assert!(
+        output.status.success(),
+        "stderr: {}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    serde_json::from_slice(&output.stdout).unwrap()
+}
+
+#[test]
+fn inspect_beat_sample_json() {
+    let Some(path) = shared("inspect_beat_sample_json", BEAT_SAMPLE) else {
+        return;
+    };
+    let report = json(&gestadapt(&[
+        "inspect",
+        path.to_str().unwrap(),
+        "--fps",
+        "15",
+        "--json",
+    ]));
+    assert_eq!(report["corpus"], "beat");
+    assert_eq!(report["frames"], 957);
+    assert_eq!(report["declared_frames"], 7669.0);
+    assert_eq!(report["fps"]["effective"], 15.0);
+    assert_eq!(report["fps"]["header"], 120.0);
+    assert_eq!(report["duration_s"], 63.8);
+    assert_eq!(report["joints_found"].as_array().unwrap().len(), 38);
+    assert_eq!(report["joints_missing"].as_array().unwrap().len(), 0);
+}
+
+#[test]
+fn check_representation_zeggs_sample_json() {
+    let Some(path) = shared("check_representation_zeggs_sample_json", ZEGGS_SAMPLE) else {
+        return;
+    };
+    let report = json(&gestadapt(&[
+        "check-representation",
+        path.to_str().unwrap(),
+        "--corpus",
+        "zeggs",
+        "--json",
+    ]));
+    assert_eq!(report["frames"], 1033);
+    assert_eq!(report["fps"], 30.0);
+    let mean = report["palm_orientation_error_deg_mean"].as_f64().unwrap();
+    let max = report["palm_orientation_error_deg_max"].as_f64().unwrap();
+    assert!(mean > 0.0 && mean < 0.6 && max >= mean, "{report}");
+    assert!(
+        report["wrist_error_source_lengths_cm_max"]
+            .as_f64()
+            .unwrap()
+            < 1e-3
+    );
+}
+
+fn assert_motion_file_consistent(out: &Path, frames: usize) {
+    let motion = MotionFile::read(out).unwrap();
+    assert_eq!(motion.features.len(), frames);
+    assert_eq!(motion.fps, 15.0);
+    let (wrists, joints) = motion.decoded();
+    let positions = decode(&motion.features[10].map(f64::from));
+    assert!((f64::from(wrists[60]) - positions[6].x).abs() < 1e-6);
+    assert_eq!(&joints[114 * 10 + 18..114 * 10 + 21], &wrists[60..63]);
+}
+
+#[test]
+fn convert_zeggs_sample_reads_back_with_pyarrow() {
+    let test = "convert_zeggs_sample";
+    let Some(path) = shared(test, ZEGGS_SAMPLE) else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("take.parquet");
+    let summary = json(&gestadapt(&[
+        "convert",
+        path.to_str().unwrap(),
+        "--corpus",
+        "zeggs",
+        "--out",
+        out.to_str().unwrap(),
+        "--json",
+    ]));
+    assert_eq!(summary["frames"], 1033);
+    assert_motion_file_consistent(&out, 1033);
+    // Nothing but the output is left in the directory (no temporary file).
+    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
+    if !python_has(test, &["pyarrow", "numpy"]) {
+        return;
+    }
+    let script = r#"
+import sys, numpy as np, pyarrow.parquet as pq
+t = pq.read_table(sys.argv[1])
+m = t.schema.metadata
+assert m[b"gestadapt.schema"] == b"gestadapt.motion/1", m
+assert m[b"corpus"] == b"zeggs" and m[b"fps"] == b"15", m
+assert t.column_names == ["frame", "features", "wrists", "joints"], t.column_names
+f = np.array(t["features"].to_pylist(), dtype=np.float64)
+w = np.array(t["wrists"].to_pylist())
+j = np.array(t["joints"].to_pylist())
+assert f.shape == (1033, 123) and w.shape == (1033, 6) and j.shape == (1033, 114)
+assert t["frame"].to_pylist() == list(range(1033))
+# Body directions are unit vectors; the wrists are joints 6 and 7.
+for k in range(7):
+    assert np.allclose(np.linalg.norm(f[:, 3*k:3*k+3], axis=1), 1, atol=1e-6)
+assert np.array_equal(w[:, :3], j[:, 18:21]) and np.array_equal(w[:, 3:], j[:, 21:24])
+# Canonical arm: the wrist is at most 0.26 + 0.22 + 0.69 m from spine3.
+assert np.linalg.norm(w[:, :3], axis=1).max() <= 1.17 + 1e-5
+print("ok")
+"#;
+    let output = Command::new("python3")
+        .args(["-c", script])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+}
+
+#[test]
+fn exit_codes_follow_the_design() {
+    // Usage and configuration errors: 2.
+    let unknown = gestadapt(&["inspect", "x.bvh", "--corpus", "nope"]);
+    assert_eq!(unknown.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&unknown.stderr);
+    assert!(
+        stderr.contains("unknown corpus `nope` (built in: beat, trinity, zeggs"),
+        "{stderr}"
+    );
+    assert_eq!(
+        gestadapt(&["inspect", "x.bvh", "--fps", "-3"])
+            .status
+            .code(),
+        Some(2)
+    );
+    assert_eq!(gestadapt(&["frobnicate"]).status.code(), Some(2));
+    // Other failures: 1, with the file named.
+    let missing = gestadapt(&["inspect", "/nonexistent/take.bvh"]);
+    assert_eq!(missing.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&missing.stderr).contains("/nonexistent/take.bvh"));
+    assert_eq!(gestadapt(&["--help"]).status.code(), Some(0));
+}
+
+#[test]
+fn failed_convert_leaves_no_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let bad = dir.path().join("bad.bvh");
+    std::fs::write(&bad, "HIERARCHY\nROOT Hips\n{\n").unwrap();
+    let out = dir.path().join("out.parquet");
+    let output = gestadapt(&[
+        "convert",
+        bad.to_str().unwrap(),
+        "--corpus",
+        "beat",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(output.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&output.stderr)
+        .contains("bad.bvh:3: file ends inside the hierarchy"));
+    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
+}

@@ -1,0 +1,85 @@
+//! Helpers shared by the integration tests: where `../shared` is, loud
+//! skipping, and the Python oracle.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+pub const BEAT_SAMPLE: &str = "samples/beat/2_scott_0_1_1.bvh_rot_vis_15fps.bvh";
+pub const ZEGGS_SAMPLE: &str = "samples/zeggs/067_Speech_2_x_1_0.unifiedgesture_tposed_30fps.bvh";
+pub const TRINITY_SKELETON: &str = "samples/trinity/skeleton_genea2020_trinity.json";
+
+fn required() -> bool {
+    std::env::var("GESTADAPT_REQUIRE_SHARED").is_ok_and(|v| v == "1")
+}
+
+/// Skips the calling test (or fails it under `GESTADAPT_REQUIRE_SHARED=1`).
+pub fn skip(test: &str, why: &str) {
+    if required() {
+        panic!("{test}: {why}, and GESTADAPT_REQUIRE_SHARED=1");
+    }
+    eprintln!("SKIPPED {test}: {why}");
+}
+
+/// The crate's root directory.
+pub fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// A file under `../shared` (or `$GESTADAPT_SHARED`), or `None` after a loud skip.
+pub fn shared(test: &str, relative: &str) -> Option<PathBuf> {
+    let base = std::env::var_os("GESTADAPT_SHARED")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| root().join("../shared"));
+    let path = base.join(relative);
+    if path.exists() {
+        Some(path)
+    } else {
+        skip(test, &format!("{} is absent", path.display()));
+        None
+    }
+}
+
+/// True when `python3` can import every module; otherwise a loud skip.
+pub fn python_has(test: &str, modules: &[&str]) -> bool {
+    let code = modules
+        .iter()
+        .map(|m| format!("import {m}"))
+        .collect::<Vec<_>>()
+        .join("; ");
+    let ok = Command::new("python3")
+        .args(["-c", &code])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !ok {
+        skip(
+            test,
+            &format!("python3 cannot import {}", modules.join(", ")),
+        );
+    }
+    ok
+}
+
+/// World positions from `scripts/bvh_fk_oracle.py`: joint names, and per
+/// frame 3 values per joint, in the file's units.
+pub fn oracle_positions(implementation: &str, bvh: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
+    let out = tempfile::NamedTempFile::new().unwrap();
+    let status = Command::new("python3")
+        .arg(root().join("scripts/bvh_fk_oracle.py"))
+        .args(["--impl", implementation])
+        .arg(bvh)
+        .arg(out.path())
+        .status()
+        .expect("python3 runs");
+    assert!(
+        status.success(),
+        "oracle {implementation} failed on {}",
+        bvh.display()
+    );
+    let text = std::fs::read_to_string(out.path()).unwrap();
+    let mut lines = text.lines();
+    let names = lines.next().unwrap().split(' ').map(String::from).collect();
+    let frames = lines
+        .map(|l| l.split(' ').map(|v| v.parse().unwrap()).collect())
+        .collect();
+    (names, frames)
+}
