@@ -106,7 +106,7 @@ fn frame_from_axes(f: Vector3<f64>, n: Vector3<f64>) -> Option<Matrix3<f64>> {
     // A normal shorter than this (relative to f's unit length) is numerically
     // meaningless: its direction would be rounding noise.
     let norm = n.norm();
-    if !(norm > 1e-9) {
+    if norm.is_nan() || norm <= 1e-9 {
         return None;
     }
     let n = n / norm;

@@ -197,3 +197,43 @@ fn frames_written_as_a_float_and_miscounted_are_accepted() {
         ["header declares 9 frames, the file has 6 data lines; using the data lines"]
     );
 }
+
+/// A seeded stand-in for fuzzing: thousands of byte flips, insertions and
+/// truncations of a good take all end in `Ok` or an error naming the file,
+/// never a panic.
+#[test]
+fn random_corruptions_never_panic() {
+    let good = good_take().into_bytes();
+    let dir = tempfile::tempdir().unwrap();
+    let spec = CorpusSpec::find("beat").unwrap();
+    let mut state = 0x0005_DEEC_E66D_u64;
+    let mut next = move |bound: usize| {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        (state % bound as u64) as usize
+    };
+    let alphabet = b" \t\r\n{}-.e0123456789xX\0\xff:JOINTEnd";
+    let (mut ok, mut failed) = (0, 0);
+    for _ in 0..3000 {
+        let mut bytes = good.clone();
+        for _ in 0..1 + next(4) {
+            let at = next(bytes.len());
+            match next(3) {
+                0 => bytes[at] = alphabet[next(alphabet.len())],
+                1 => bytes.insert(at, alphabet[next(alphabet.len())]),
+                _ => bytes.truncate(at.max(1)),
+            }
+        }
+        let path = write(dir.path(), &bytes);
+        match load(&path, &spec, None) {
+            Ok(_) => ok += 1,
+            Err(e) => {
+                assert!(e.to_string().contains("take.bvh"), "{e}");
+                failed += 1;
+            }
+        }
+    }
+    // Both outcomes occur, so the mutations neither all miss nor all break.
+    assert!(ok > 100 && failed > 100, "ok {ok}, failed {failed}");
+}

@@ -101,6 +101,12 @@ fn convert_zeggs_sample_reads_back_with_pyarrow() {
     ]));
     assert_eq!(summary["frames"], 1033);
     assert_motion_file_consistent(&out, 1033);
+    // The same input gives the same bytes (metadata order included).
+    let again = dir.path().join("again.parquet");
+    let status = gestadapt(&["convert", path.to_str().unwrap(), "--corpus", "zeggs", "--out", again.to_str().unwrap()]).status;
+    assert!(status.success());
+    assert_eq!(std::fs::read(&out).unwrap(), std::fs::read(&again).unwrap());
+    std::fs::remove_file(&again).unwrap();
     // Nothing but the output is left in the directory (no temporary file).
     assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
     if !python_has(test, &["pyarrow", "numpy"]) {

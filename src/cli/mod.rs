@@ -12,11 +12,11 @@ use anyhow::Context;
 use clap::{Args, Parser, Subcommand};
 use gestadapt::spec::{CorpusSpec, SpecError};
 
-/// Rebuilds a workspace-conditioned co-speech gesture dataset from BEAT,
-/// SHOW, Streamer, TED-Expressive, Trinity and ZEGGS, and inspects, converts
-/// and checks single recordings.
+/// Co-speech gesture corpora on one skeleton: reads native recordings (BEAT,
+/// Trinity and ZEGGS BVH takes) into the unified 38-joint skeleton and its
+/// 123-D representation at 15 Hz.
 #[derive(Parser, Debug)]
-#[command(name = "gestadapt", version, about, propagate_version = true)]
+#[command(name = "gestadapt", version, propagate_version = true)]
 pub struct Cli {
     #[command(subcommand)]
     command: Command,
