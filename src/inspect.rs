@@ -112,31 +112,18 @@ pub fn inspect(
     let mut warnings = bvh_header_warnings(&header, &spec);
     warnings.extend(fps_resolved.disagreement());
     warnings.extend(frame_count_warning(header.declared_frames, frames));
-    let (joints_found, joints_missing) = match JointMap::resolve(&spec, |n| header.joint_index(n)) {
-        Ok(_) => (
-            JOINT_NAMES
-                .iter()
-                .zip(&spec.joints)
-                .map(|(unified, source)| FoundJoint {
-                    unified,
-                    source: source.clone(),
-                })
-                .collect(),
-            Vec::new(),
-        ),
-        Err(missing) => {
-            let found = JOINT_NAMES
-                .iter()
-                .zip(&spec.joints)
-                .filter(|(u, _)| !missing.iter().any(|m| m.unified == **u))
-                .map(|(unified, source)| FoundJoint {
-                    unified,
-                    source: source.clone(),
-                })
-                .collect();
-            (found, missing)
-        }
-    };
+    let joints_missing = JointMap::resolve(&spec, |n| header.joint_index(n))
+        .err()
+        .unwrap_or_default();
+    let joints_found = JOINT_NAMES
+        .iter()
+        .zip(&spec.joints)
+        .filter(|(unified, _)| !joints_missing.iter().any(|m| m.unified == **unified))
+        .map(|(unified, source)| FoundJoint {
+            unified,
+            source: source.clone(),
+        })
+        .collect();
     let unmapped_source_joints = header
         .joints
         .iter()

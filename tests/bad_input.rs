@@ -237,3 +237,26 @@ fn random_corruptions_never_panic() {
     // Both outcomes occur, so the mutations neither all miss nor all break.
     assert!(ok > 100 && failed > 100, "ok {ok}, failed {failed}");
 }
+
+#[test]
+fn inspect_reports_a_missing_joint_instead_of_failing() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = write(
+        dir.path(),
+        good_take().replace("LeftHandThumb3", "LeftHandThumbTip"),
+    );
+    let report =
+        gestadapt::inspect::inspect(&path, Some(&CorpusSpec::find("beat").unwrap()), None).unwrap();
+    assert_eq!(report.joints_found.len(), 37);
+    assert_eq!(report.joints_missing.len(), 1);
+    assert_eq!(
+        (
+            report.joints_missing[0].unified,
+            report.joints_missing[0].source.as_str()
+        ),
+        ("left_thumb3", "LeftHandThumb3")
+    );
+    assert!(report
+        .unmapped_source_joints
+        .contains(&"LeftHandThumbTip".to_string()));
+}
