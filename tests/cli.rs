@@ -103,7 +103,15 @@ fn convert_zeggs_sample_reads_back_with_pyarrow() {
     assert_motion_file_consistent(&out, 1033);
     // The same input gives the same bytes (metadata order included).
     let again = dir.path().join("again.parquet");
-    let status = gestadapt(&["convert", path.to_str().unwrap(), "--corpus", "zeggs", "--out", again.to_str().unwrap()]).status;
+    let status = gestadapt(&[
+        "convert",
+        path.to_str().unwrap(),
+        "--corpus",
+        "zeggs",
+        "--out",
+        again.to_str().unwrap(),
+    ])
+    .status;
     assert!(status.success());
     assert_eq!(std::fs::read(&out).unwrap(), std::fs::read(&again).unwrap());
     std::fs::remove_file(&again).unwrap();

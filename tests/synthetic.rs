@@ -160,7 +160,13 @@ pub fn write_bvh(nodes: &[Node], frames: usize, fps: f64, seed: u64, line_end: &
         (rng >> 11) as f64 / (1u64 << 53) as f64
     };
     let params: Vec<(f64, f64, f64)> = (0..channels)
-        .map(|_| (next() * 30.0 + 5.0, next() * std::f64::consts::TAU, next() * 1.5 + 0.3))
+        .map(|_| {
+            (
+                next() * 30.0 + 5.0,
+                next() * std::f64::consts::TAU,
+                next() * 1.5 + 0.3,
+            )
+        })
         .collect();
     write_bvh_with(nodes, frames, fps, line_end, |t, c| {
         let (amp, phase, hz) = params[c];
