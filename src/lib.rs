@@ -7,12 +7,14 @@
 //! ([`spec`]); [`features`] encodes them into the 123-D representation, which
 //! [`motion_file`] stores and [`check`] measures.
 
+pub mod array;
 pub mod bvh;
 pub mod check;
 pub mod features;
 pub mod inspect;
 pub mod load;
 pub mod motion_file;
+pub mod pickle;
 pub mod resample;
 pub mod skeleton;
 pub mod spec;

@@ -118,6 +118,12 @@ impl Schedule {
         }
     }
 
+    /// Every output frame of a `source_frames`-frame take as (source frame
+    /// before, weight of the one after), for sources held in memory.
+    pub fn positions(&self, source_frames: u64) -> impl Iterator<Item = (u64, f64)> + '_ {
+        (0..self.output_frames(source_frames)).map(|j| self.position(j))
+    }
+
     /// Source position of output frame j: (frame before, weight of the next).
     pub fn position(&self, output_frame: u64) -> (u64, f64) {
         match *self {
@@ -172,5 +178,9 @@ mod tests {
         assert_eq!(s.position(3), (5, 0.0));
         // 26 frames at 25 fps span 1.0 s: 15 Hz frames at 0, 1/15, …, 1.0 s.
         assert_eq!(s.output_frames(26), 16);
+        // The last output frame needs no frame past the end.
+        let last = s.positions(26).last().unwrap();
+        assert_eq!(last, (25, 0.0));
+        assert!(s.positions(25).all(|(before, w)| before + u64::from(w > 0.0) < 25));
     }
 }

@@ -1,86 +1,14 @@
-//! Reading one recording in its native format into unified joints at 15 Hz.
-//!
-//! The format reader ([`crate::bvh`]) gives source frames; this module picks
-//! the frame rate, runs the 15 Hz schedule (decimating, or interpolating
-//! rotations with slerp), evaluates forward kinematics on the file's own
-//! hierarchy and maps the result onto the unified skeleton.
+//! BVH takes (BEAT, Trinity, ZEGGS): the data lines are streamed, and forward
+//! kinematics runs only on the frames the 15 Hz schedule keeps (or on both
+//! neighbours of an interpolated one, slerping the local rotations).
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
-use crate::bvh::{BvhError, BvhReader, Header, LocalPose, PoseScratch};
-use crate::features::{self, EncodeError, Joints, FEATURE_DIM};
+use super::{LoadError, Take};
+use crate::bvh::{BvhReader, Header, LocalPose, PoseScratch};
 use crate::resample::{FrameRate, Schedule};
-use crate::spec::{CorpusSpec, Format};
-use crate::unify::{self, JointMap, MissingJoint};
-
-/// A recording that cannot be loaded.
-#[derive(Debug, thiserror::Error)]
-pub enum LoadError {
-    #[error(transparent)]
-    Bvh(#[from] BvhError),
-    #[error("{}: lacks joint{} required by corpus `{corpus}`: {}", path.display(),
-        if missing.len() == 1 { "" } else { "s" },
-        missing.iter().map(|m| format!("{} (unified {})", m.source, m.unified)).collect::<Vec<_>>().join(", "))]
-    MissingJoints {
-        path: PathBuf,
-        corpus: String,
-        missing: Vec<MissingJoint>,
-    },
-    #[error("{}: frame {frame} (15 Hz): {source}", path.display())]
-    Encode {
-        path: PathBuf,
-        frame: usize,
-        source: EncodeError,
-    },
-}
-
-/// One recording's unified joints at 15 Hz.
-#[derive(Clone, Debug)]
-pub struct Take {
-    pub path: PathBuf,
-    pub corpus: String,
-    pub frame_rate: FrameRate,
-    /// Data frames in the file at its native rate.
-    pub source_frames: u64,
-    /// The header's frame count, when it has one.
-    pub declared_frames: Option<f64>,
-    /// 15 Hz frames in metres and canonical axes, world origin.
-    pub frames: Vec<Joints>,
-    /// Things the reader tolerated, for the log.
-    pub warnings: Vec<String>,
-}
-
-impl Take {
-    /// The frames in the recording frame (see [`unify::to_recording_frame`]).
-    pub fn recording_frames(&self) -> Vec<Joints> {
-        let mut frames = self.frames.clone();
-        unify::to_recording_frame(&mut frames);
-        frames
-    }
-
-    /// Encodes the recording-frame joints into 123-D features.
-    pub fn features(&self) -> Result<Vec<[f64; FEATURE_DIM]>, LoadError> {
-        self.recording_frames()
-            .iter()
-            .enumerate()
-            .map(|(frame, joints)| {
-                features::encode(joints).map_err(|source| LoadError::Encode {
-                    path: self.path.clone(),
-                    frame,
-                    source,
-                })
-            })
-            .collect()
-    }
-}
-
-/// Loads a recording of the corpus `spec` describes. `fps` overrides the
-/// frame rate of the file and of the spec.
-pub fn load(path: &Path, spec: &CorpusSpec, fps: Option<f64>) -> Result<Take, LoadError> {
-    match spec.format {
-        Format::Bvh => load_bvh(path, spec, fps),
-    }
-}
+use crate::spec::CorpusSpec;
+use crate::unify::JointMap;
 
 /// Warnings about a BVH header measured against the corpus spec.
 pub fn bvh_header_warnings(header: &Header, spec: &CorpusSpec) -> Vec<String> {
@@ -114,7 +42,8 @@ pub fn frame_count_warning(declared: Option<f64>, found: u64) -> Option<String> 
     })
 }
 
-fn load_bvh(path: &Path, spec: &CorpusSpec, fps: Option<f64>) -> Result<Take, LoadError> {
+/// Loads a BVH take: FK on every kept (or interpolated) frame, streaming.
+pub(super) fn load(path: &Path, spec: &CorpusSpec, fps: Option<f64>) -> Result<Take, LoadError> {
     let mut reader = BvhReader::open(path)?;
     let header = reader.header().clone();
     let map = JointMap::resolve(spec, |name| header.joint_index(name)).map_err(|missing| {
@@ -180,6 +109,8 @@ fn load_bvh(path: &Path, spec: &CorpusSpec, fps: Option<f64>) -> Result<Take, Lo
         source_frames,
         declared_frames: header.declared_frames,
         frames,
+        segment: None,
+        first_frame: 0,
         warnings,
     })
 }
