@@ -19,7 +19,10 @@ pub enum ArrayData {
     U64(Vec<u64>),
     Bool(Vec<bool>),
     /// Fixed-width byte strings (`|S4`): `width` bytes per element, NUL-padded.
-    Bytes { width: usize, data: Vec<u8> },
+    Bytes {
+        width: usize,
+        data: Vec<u8>,
+    },
 }
 
 /// A numpy array: shape and C-ordered data. A 0-d array (a numpy scalar) has

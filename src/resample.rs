@@ -181,6 +181,8 @@ mod tests {
         // The last output frame needs no frame past the end.
         let last = s.positions(26).last().unwrap();
         assert_eq!(last, (25, 0.0));
-        assert!(s.positions(25).all(|(before, w)| before + u64::from(w > 0.0) < 25));
+        assert!(s
+            .positions(25)
+            .all(|(before, w)| before + u64::from(w > 0.0) < 25));
     }
 }

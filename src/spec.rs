@@ -16,6 +16,13 @@ use crate::skeleton::{JOINT_COUNT, JOINT_NAMES};
 /// The corpus specs shipped with the tool, by name.
 const BUILTIN: &[(&str, &str)] = &[
     ("beat", include_str!("../loaders/beat.toml")),
+    ("beat2", include_str!("../loaders/beat2.toml")),
+    ("show", include_str!("../loaders/show.toml")),
+    ("streamer", include_str!("../loaders/streamer.toml")),
+    (
+        "ted_expressive",
+        include_str!("../loaders/ted_expressive.toml"),
+    ),
     ("trinity", include_str!("../loaders/trinity.toml")),
     ("zeggs", include_str!("../loaders/zeggs.toml")),
 ];
@@ -42,9 +49,70 @@ pub enum SpecError {
 
 /// Native motion format of a corpus.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
-#[serde(rename_all = "lowercase")]
+#[serde(rename_all = "snake_case")]
 pub enum Format {
+    /// BVH motion capture (BEAT, Trinity, ZEGGS).
     Bvh,
+    /// A pickle of SMPL-X parameters (SHOW, Streamer).
+    SmplxPickle,
+    /// An `.npz` of SMPL-X parameters (BEAT2).
+    SmplxNpz,
+    /// A TED-Expressive clip as `scripts/export_ted_expressive.py` writes it.
+    TedExport,
+}
+
+/// Where a file keeps its SMPL-X pose.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RawPoseLayout {
+    /// SHOW's separate arrays: `global_orient`, `body_pose_axis`, `jaw_pose`,
+    /// `leye_pose`, `reye_pose`, `left_hand_pose`, `right_hand_pose`.
+    Separate,
+    /// One (T, 165) array in SMPL-X joint order (`pose_key`).
+    Smplx,
+    /// One (T, 165) array in TalkSHOW/Streamer order: jaw, leye, reye,
+    /// global, body 63, left hand 45, right hand 45 (`pose_key`).
+    Talkshow,
+}
+
+/// `[smplx]` of an SMPL-X corpus spec.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawSmplx {
+    /// The SMPL-X model `.npz`; relative paths are taken from the working
+    /// directory. `--smplx-model` overrides it.
+    pub model: PathBuf,
+    pub pose_layout: RawPoseLayout,
+    /// The (T, 165) pose array, for the one-array layouts.
+    pub pose_key: Option<String>,
+    /// Root translation (T, 3); absent means none (torso-centred features
+    /// do not need it).
+    pub transl_key: Option<String>,
+    /// Shape coefficients, (S,), (1, S) or (T, S) (the first row is used).
+    pub betas_key: String,
+    /// smplx's `flat_hand_mean`: true means a zero hand pose is a flat hand;
+    /// false adds the model's `hands_mean` to every hand pose.
+    pub flat_hand_mean: bool,
+}
+
+/// How an SMPL-X corpus stores its pose.
+#[derive(Clone, Debug, PartialEq)]
+pub enum PoseSource {
+    Separate,
+    Vector {
+        key: String,
+        layout: crate::smplx::PoseLayout,
+    },
+}
+
+/// A validated `[smplx]` section.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SmplxSpec {
+    pub model: PathBuf,
+    pub pose: PoseSource,
+    pub transl_key: Option<String>,
+    pub betas_key: String,
+    pub hand_mean: crate::smplx::HandMean,
 }
 
 /// Length unit of a corpus's positions and offsets.
@@ -119,6 +187,8 @@ pub struct RawSpec {
     /// a file that differs is read as written, with a warning.
     pub rotation_order: Option<String>,
     pub axes: RawAxes,
+    /// For the SMPL-X formats: the body model and the parameter layout.
+    pub smplx: Option<RawSmplx>,
     /// Unified joint name → the source's joint name.
     pub joints: BTreeMap<String, String>,
 }
@@ -136,6 +206,8 @@ pub struct CorpusSpec {
     pub to_canonical: Matrix3<f64>,
     /// Source joint name of each unified joint, in unified order.
     pub joints: Vec<String>,
+    /// Present exactly for the SMPL-X formats.
+    pub smplx: Option<SmplxSpec>,
 }
 
 impl CorpusSpec {
@@ -200,6 +272,17 @@ impl CorpusSpec {
             return Err(invalid(format!("[joints] lacks {}", missing.join(", "))));
         }
         let joints: Vec<String> = JOINT_NAMES.iter().map(|j| raw.joints[*j].clone()).collect();
+        let wants_smplx = matches!(raw.format, Format::SmplxPickle | Format::SmplxNpz);
+        let smplx = match (raw.smplx, wants_smplx) {
+            (Some(raw_smplx), true) => Some(smplx_spec(raw_smplx).map_err(invalid)?),
+            (None, true) => {
+                return Err(invalid("an SMPL-X format needs an [smplx] section".into()))
+            }
+            (Some(_), false) => {
+                return Err(invalid("[smplx] is only for the SMPL-X formats".into()))
+            }
+            (None, false) => None,
+        };
         debug_assert_eq!(joints.len(), JOINT_COUNT);
         Ok(CorpusSpec {
             name: raw.name,
@@ -209,8 +292,39 @@ impl CorpusSpec {
             rotation_order: raw.rotation_order,
             to_canonical,
             joints,
+            smplx,
         })
     }
+}
+
+fn smplx_spec(raw: RawSmplx) -> Result<SmplxSpec, String> {
+    use crate::smplx::{HandMean, PoseLayout};
+    let vector = |layout| match &raw.pose_key {
+        Some(key) => Ok(PoseSource::Vector {
+            key: key.clone(),
+            layout,
+        }),
+        None => Err("[smplx] pose_layout of one array needs pose_key".to_string()),
+    };
+    let pose = match raw.pose_layout {
+        RawPoseLayout::Separate if raw.pose_key.is_some() => {
+            return Err("[smplx] pose_key is only for the one-array layouts".into())
+        }
+        RawPoseLayout::Separate => PoseSource::Separate,
+        RawPoseLayout::Smplx => vector(PoseLayout::SmplX)?,
+        RawPoseLayout::Talkshow => vector(PoseLayout::TalkShow)?,
+    };
+    Ok(SmplxSpec {
+        model: raw.model,
+        pose,
+        transl_key: raw.transl_key,
+        betas_key: raw.betas_key,
+        hand_mean: if raw.flat_hand_mean {
+            HandMean::Flat
+        } else {
+            HandMean::Model
+        },
+    })
 }
 
 fn axes_matrix(axes: &RawAxes) -> Result<Matrix3<f64>, String> {
@@ -237,7 +351,14 @@ mod tests {
             let spec = CorpusSpec::find(name).unwrap();
             assert_eq!(spec.name, name);
             assert_eq!(spec.joints.len(), JOINT_COUNT);
-            assert_eq!(spec.to_canonical, Matrix3::identity(), "{name} BVH axes");
+            assert!(
+                (spec.to_canonical.determinant() - 1.0).abs() < 1e-12,
+                "{name}: a rotation"
+            );
+            assert_eq!(
+                spec.smplx.is_some(),
+                matches!(spec.format, Format::SmplxPickle | Format::SmplxNpz)
+            );
         }
     }
 

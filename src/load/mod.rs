@@ -7,8 +7,11 @@
 //! all produce.
 
 mod bvh;
+mod smplx;
+mod ted;
 
 pub use bvh::{bvh_header_warnings, frame_count_warning};
+pub use ted::TED_JOINT_NAMES;
 
 use std::path::{Path, PathBuf};
 
@@ -23,6 +26,16 @@ use crate::unify::{self, MissingJoint};
 pub enum LoadError {
     #[error(transparent)]
     Bvh(#[from] BvhError),
+    #[error(transparent)]
+    Pickle(#[from] crate::pickle::PickleFileError),
+    #[error(transparent)]
+    Npz(#[from] crate::npz::NpzError),
+    #[error(transparent)]
+    Smplx(#[from] crate::smplx::SmplxError),
+    #[error("{}: {message}", path.display())]
+    Invalid { path: PathBuf, message: String },
+    #[error("{}: has {segments} segments (missing frames split it); load it with `load_segments`", path.display())]
+    Segmented { path: PathBuf, segments: usize },
     #[error("{}: lacks joint{} required by corpus `{corpus}`: {}", path.display(),
         if missing.len() == 1 { "" } else { "s" },
         missing.iter().map(|m| format!("{} (unified {})", m.source, m.unified)).collect::<Vec<_>>().join(", "))]
@@ -86,11 +99,29 @@ impl Take {
 }
 
 /// Loads a recording of the corpus `spec` describes. `fps` overrides the
-/// frame rate of the file and of the spec.
+/// frame rate of the file and of the spec. A source whose missing frames
+/// split it into several segments is an error here: see [`load_segments`].
 pub fn load(path: &Path, spec: &CorpusSpec, fps: Option<f64>) -> Result<Take, LoadError> {
-    match spec.format {
-        Format::Bvh => bvh::load(path, spec, fps),
+    let mut takes = load_segments(path, spec, fps)?;
+    match takes.len() {
+        1 => Ok(takes.pop().expect("one take")),
+        segments => Err(LoadError::Segmented {
+            path: path.to_path_buf(),
+            segments,
+        }),
     }
 }
 
-
+/// Loads a recording as its contiguous segments: one [`Take`] for every
+/// format but TED-Expressive, whose undetected frames split a clip.
+pub fn load_segments(
+    path: &Path,
+    spec: &CorpusSpec,
+    fps: Option<f64>,
+) -> Result<Vec<Take>, LoadError> {
+    match spec.format {
+        Format::Bvh => Ok(vec![bvh::load(path, spec, fps)?]),
+        Format::SmplxPickle | Format::SmplxNpz => Ok(vec![smplx::load(path, spec, fps)?]),
+        Format::TedExport => ted::load_segments(path, spec, fps),
+    }
+}

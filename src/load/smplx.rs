@@ -1,0 +1,280 @@
+//! SMPL-X parameter files: SHOW and Streamer pickles, BEAT2 `.npz`.
+//!
+//! Per frame: the pose (separate arrays, or one 165-D vector in SMPL-X or
+//! TalkSHOW order) becomes 55 axis-angle triples with the hands expanded
+//! (PCA coefficients through the model's components, plus `hands_mean` unless
+//! the corpus uses `flat_hand_mean`), then forward kinematics on the model's
+//! rest joints for the file's betas. At a non-integer rate ratio each 15 Hz
+//! frame slerps the joint rotations of its two neighbours (never the
+//! axis-angle components).
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use nalgebra::{UnitQuaternion, Vector3};
+
+use super::{LoadError, Take};
+use crate::array::Array;
+use crate::npz::read_npz;
+use crate::resample::{FrameRate, Schedule};
+use crate::skeleton::Side;
+use crate::smplx::{
+    full_pose_from_vector, FullPose, HandMean, PoseParts, SmplxModel, HAND_POSE_DIM, JOINT_COUNT,
+    JOINT_NAMES,
+};
+use crate::spec::{CorpusSpec, Format, PoseSource, SmplxSpec};
+use crate::unify::JointMap;
+
+/// One frame's parameters.
+struct Frame {
+    pose: FullPose,
+    transl_m: [f64; 3],
+}
+
+/// The named arrays of a parameter file.
+struct Arrays<'a> {
+    path: &'a Path,
+    arrays: BTreeMap<String, Array>,
+}
+
+impl Arrays<'_> {
+    fn invalid(&self, message: String) -> LoadError {
+        LoadError::Invalid {
+            path: self.path.to_path_buf(),
+            message,
+        }
+    }
+
+    /// `key` as `frames` rows of `width` finite values; shapes (T, width) and
+    /// (T, 1, width) both count.
+    fn rows(&self, key: &str, width: Option<usize>) -> Result<(usize, usize, Vec<f64>), LoadError> {
+        let array = self
+            .arrays
+            .get(key)
+            .ok_or_else(|| self.invalid(format!("lacks the array `{key}`")))?;
+        let shape: Vec<usize> = array.shape.iter().copied().filter(|d| *d != 1).collect();
+        let (frames, found_width) = match (shape.as_slice(), array.shape.first()) {
+            ([t, w], _) => (*t, *w),
+            ([w], Some(1)) | ([w], None) => (1, *w),
+            _ => {
+                return Err(self.invalid(format!(
+                    "`{key}` has shape {:?}, expected (frames, values)",
+                    array.shape
+                )))
+            }
+        };
+        if let Some(w) = width.filter(|w| *w != found_width) {
+            return Err(self.invalid(format!(
+                "`{key}` has {found_width} values per frame, expected {w}"
+            )));
+        }
+        let values = array.to_f64().ok_or_else(|| {
+            self.invalid(format!("`{key}` is {}, not numeric", array.dtype_name()))
+        })?;
+        if let Some(k) = values.iter().position(|v| !v.is_finite()) {
+            return Err(self.invalid(format!(
+                "`{key}` frame {} holds a non-finite value",
+                k / found_width.max(1)
+            )));
+        }
+        Ok((frames, found_width, values))
+    }
+}
+
+fn read_arrays(path: &Path, format: Format) -> Result<BTreeMap<String, Array>, LoadError> {
+    Ok(match format {
+        Format::SmplxNpz => read_npz(path)?.into_iter().collect(),
+        _ => {
+            let value = crate::pickle::load(path)?;
+            let entries = value.as_dict().ok_or_else(|| LoadError::Invalid {
+                path: path.to_path_buf(),
+                message: "the pickle holds no dict of SMPL-X parameters".into(),
+            })?;
+            entries
+                .iter()
+                .filter_map(|(k, v)| Some((k.as_str()?.to_string(), v.as_array()?.clone())))
+                .collect()
+        }
+    })
+}
+
+/// A hand's 45 axis-angle values from the file's `width` values.
+fn hand_pose(
+    model: &SmplxModel,
+    side: Side,
+    values: &[f64],
+    mean: HandMean,
+) -> Result<[f64; HAND_POSE_DIM], LoadError> {
+    if values.len() == HAND_POSE_DIM {
+        let mut pose: [f64; HAND_POSE_DIM] = values.try_into().expect("length checked");
+        if mean == HandMean::Model {
+            pose.iter_mut()
+                .zip(model.hands_mean(side))
+                .for_each(|(p, m)| *p += m);
+        }
+        return Ok(pose);
+    }
+    Ok(model.expand_hand_pca(side, values, mean)?)
+}
+
+fn frames(arrays: &Arrays, smplx: &SmplxSpec, model: &SmplxModel) -> Result<Vec<Frame>, LoadError> {
+    let mut poses: Vec<FullPose> = Vec::new();
+    match &smplx.pose {
+        PoseSource::Vector { key, layout } => {
+            let (count, _, values) = arrays.rows(key, Some(3 * JOINT_COUNT))?;
+            for t in 0..count {
+                let mut pose = full_pose_from_vector(&values[165 * t..165 * (t + 1)], *layout)?;
+                model.apply_hand_mean(&mut pose, smplx.hand_mean);
+                poses.push(pose);
+            }
+        }
+        PoseSource::Separate => {
+            let (count, _, global) = arrays.rows("global_orient", Some(3))?;
+            let (_, _, body) = arrays.rows("body_pose_axis", Some(63))?;
+            let optional = |key: &str| -> Result<Vec<f64>, LoadError> {
+                if arrays.arrays.contains_key(key) {
+                    Ok(arrays.rows(key, Some(3))?.2)
+                } else {
+                    Ok(vec![0.0; 3 * count])
+                }
+            };
+            let (jaw, leye, reye) = (
+                optional("jaw_pose")?,
+                optional("leye_pose")?,
+                optional("reye_pose")?,
+            );
+            let (_, lw, left) = arrays.rows("left_hand_pose", None)?;
+            let (_, rw, right) = arrays.rows("right_hand_pose", None)?;
+            for (key, values, width) in [
+                ("body_pose_axis", &body, 63),
+                ("left_hand_pose", &left, lw),
+                ("right_hand_pose", &right, rw),
+                ("jaw_pose", &jaw, 3),
+                ("leye_pose", &leye, 3),
+                ("reye_pose", &reye, 3),
+            ] {
+                if values.len() != count * width {
+                    return Err(arrays.invalid(format!(
+                        "`{key}` has {} frames, `global_orient` {count}",
+                        values.len() / width.max(1)
+                    )));
+                }
+            }
+            let triple = |v: &[f64], t: usize| [v[3 * t], v[3 * t + 1], v[3 * t + 2]];
+            for t in 0..count {
+                let parts = PoseParts {
+                    global_orient: triple(&global, t),
+                    body: body[63 * t..63 * (t + 1)]
+                        .try_into()
+                        .expect("width checked"),
+                    jaw: triple(&jaw, t),
+                    leye: triple(&leye, t),
+                    reye: triple(&reye, t),
+                    left_hand: hand_pose(
+                        model,
+                        Side::Left,
+                        &left[lw * t..lw * (t + 1)],
+                        smplx.hand_mean,
+                    )?,
+                    right_hand: hand_pose(
+                        model,
+                        Side::Right,
+                        &right[rw * t..rw * (t + 1)],
+                        smplx.hand_mean,
+                    )?,
+                };
+                poses.push(parts.to_full_pose());
+            }
+        }
+    }
+    let transl = match &smplx.transl_key {
+        Some(key) if arrays.arrays.contains_key(key) => {
+            let (count, _, values) = arrays.rows(key, Some(3))?;
+            if count != poses.len() {
+                return Err(arrays.invalid(format!(
+                    "`{key}` has {count} frames, the pose {}",
+                    poses.len()
+                )));
+            }
+            values
+        }
+        _ => vec![0.0; 3 * poses.len()],
+    };
+    Ok(poses
+        .into_iter()
+        .enumerate()
+        .map(|(t, pose)| Frame {
+            pose,
+            transl_m: [transl[3 * t], transl[3 * t + 1], transl[3 * t + 2]],
+        })
+        .collect())
+}
+
+/// Between two frames: joint rotations slerped, translations lerped.
+fn interpolate(a: &Frame, b: &Frame, w: f64) -> Frame {
+    let mut pose = a.pose;
+    for (j, triple) in pose.iter_mut().enumerate() {
+        let qa = UnitQuaternion::from_scaled_axis(Vector3::from(a.pose[j]));
+        let qb = UnitQuaternion::from_scaled_axis(Vector3::from(b.pose[j]));
+        *triple = qa.slerp(&qb, w).scaled_axis().into();
+    }
+    let transl_m = std::array::from_fn(|k| a.transl_m[k] + (b.transl_m[k] - a.transl_m[k]) * w);
+    Frame { pose, transl_m }
+}
+
+/// Loads an SMPL-X parameter file with the model `spec` names.
+pub(super) fn load(path: &Path, spec: &CorpusSpec, fps: Option<f64>) -> Result<Take, LoadError> {
+    let smplx = spec
+        .smplx
+        .as_ref()
+        .expect("spec validation gives every SMPL-X format an [smplx] section");
+    let arrays = Arrays {
+        path,
+        arrays: read_arrays(path, spec.format)?,
+    };
+    let model = SmplxModel::load(&smplx.model)?;
+    let (_, _, betas) = arrays.rows(&smplx.betas_key, None)?;
+    let width = arrays.arrays[&smplx.betas_key]
+        .shape
+        .last()
+        .copied()
+        .unwrap_or(1);
+    let rest = model.rest_joints(&betas[..width.min(betas.len())]);
+    let source = frames(&arrays, smplx, &model)?;
+    if source.is_empty() {
+        return Err(arrays.invalid("holds no frames".into()));
+    }
+    let map = JointMap::resolve(spec, |name| JOINT_NAMES.iter().position(|n| *n == name)).map_err(
+        |missing| LoadError::MissingJoints {
+            path: path.to_path_buf(),
+            corpus: spec.name.clone(),
+            missing,
+        },
+    )?;
+    let frame_rate = FrameRate::resolve(fps, None, spec.default_fps);
+    let schedule = Schedule::new(frame_rate.effective);
+    let frames_15hz = schedule
+        .positions(source.len() as u64)
+        .map(|(before, w)| {
+            let before = before as usize;
+            let frame = if w == 0.0 {
+                &source[before]
+            } else {
+                &interpolate(&source[before], &source[before + 1], w)
+            };
+            let joints = model.joints(&rest, &frame.pose, frame.transl_m);
+            map.unify(&joints, spec)
+        })
+        .collect();
+    Ok(Take {
+        path: path.to_path_buf(),
+        corpus: spec.name.clone(),
+        frame_rate,
+        source_frames: source.len() as u64,
+        declared_frames: None,
+        frames: frames_15hz,
+        segment: None,
+        first_frame: 0,
+        warnings: frame_rate.disagreement().into_iter().collect(),
+    })
+}
