@@ -6,10 +6,12 @@ use std::path::{Path, PathBuf};
 use serde::Serialize;
 
 use crate::bvh::{BvhError, BvhReader, Header};
-use crate::load::{bvh_header_warnings, frame_count_warning};
+use crate::load::{
+    bvh_header_warnings, frame_count_warning, load_segments, LoadError, TED_JOINT_NAMES,
+};
 use crate::resample::{FrameRate, Schedule};
 use crate::skeleton::JOINT_NAMES;
-use crate::spec::{builtin_names, CorpusSpec, SpecError};
+use crate::spec::{builtin_names, CorpusSpec, Format, SpecError};
 use crate::unify::{JointMap, MissingJoint};
 
 /// A unified joint and the source joint it comes from.
@@ -26,18 +28,22 @@ pub struct Inspection {
     pub corpus: String,
     /// True when no corpus was given and it was guessed from the skeleton.
     pub corpus_guessed: bool,
-    pub format: &'static str,
+    pub format: Format,
     pub fps: FrameRate,
     /// Data frames at the native rate.
     pub frames: u64,
     pub declared_frames: Option<f64>,
     pub duration_s: f64,
     pub frames_15hz: u64,
-    /// Joints with channels, End Sites and channels per frame.
+    /// Contiguous parts (more than one when missing frames split the source).
+    pub segments: usize,
+    /// Joints of the source skeleton (BVH joints with channels, 55 SMPL-X
+    /// joints, 43 TED keypoints).
     pub source_joints: usize,
-    pub end_sites: usize,
-    pub channels: usize,
-    /// Distinct rotation orders of the non-root joints, e.g. `["XYZ"]`.
+    /// BVH only: End Sites and channels per frame.
+    pub end_sites: Option<usize>,
+    pub channels: Option<usize>,
+    /// BVH only: distinct rotation orders of the non-root joints, e.g. `["XYZ"]`.
     pub rotation_orders: Vec<String>,
     pub joints_found: Vec<FoundJoint>,
     pub joints_missing: Vec<MissingJoint>,
@@ -53,6 +59,10 @@ pub enum InspectError {
     Spec(#[from] SpecError),
     #[error(transparent)]
     Bvh(#[from] BvhError),
+    #[error(transparent)]
+    Load(#[from] LoadError),
+    #[error("{}: cannot guess the corpus of a file that is not BVH; pass --corpus ({known})", path.display())]
+    NoCorpus { path: PathBuf, known: String },
 }
 
 fn rotation_orders(header: &Header) -> Vec<String> {
@@ -93,12 +103,81 @@ fn guess_spec(header: &Header) -> Result<CorpusSpec, SpecError> {
     Ok(best.expect("there are built-in specs").1)
 }
 
-/// Inspects a BVH recording. With no `spec`, the corpus is guessed.
+/// Inspects a recording. With no `spec`, a BVH file's corpus is guessed
+/// from its skeleton; other formats need the spec.
 pub fn inspect(
     path: &Path,
     spec: Option<&CorpusSpec>,
     fps: Option<f64>,
 ) -> Result<Inspection, InspectError> {
+    match spec {
+        Some(spec) if spec.format != Format::Bvh => inspect_by_loading(path, spec, fps),
+        _ => inspect_bvh(path, spec, fps),
+    }
+}
+
+/// Every format but BVH: load it as `convert` would and describe the result.
+fn inspect_by_loading(
+    path: &Path,
+    spec: &CorpusSpec,
+    fps: Option<f64>,
+) -> Result<Inspection, InspectError> {
+    let takes = load_segments(path, spec, fps)?;
+    let first = takes
+        .first()
+        .expect("loaders give at least one segment or an error");
+    let source_names: &[&str] = match spec.format {
+        Format::TedExport => &TED_JOINT_NAMES,
+        _ => &crate::smplx::JOINT_NAMES,
+    };
+    let frame_rate = first.frame_rate;
+    Ok(Inspection {
+        file: path.to_path_buf(),
+        corpus: spec.name.clone(),
+        corpus_guessed: false,
+        format: spec.format,
+        fps: frame_rate,
+        frames: first.source_frames,
+        declared_frames: None,
+        duration_s: first.source_frames as f64 / frame_rate.effective,
+        frames_15hz: takes.iter().map(|t| t.frames.len() as u64).sum(),
+        segments: takes.len(),
+        source_joints: source_names.len(),
+        end_sites: None,
+        channels: None,
+        rotation_orders: Vec::new(),
+        joints_found: JOINT_NAMES
+            .iter()
+            .zip(&spec.joints)
+            .map(|(unified, source)| FoundJoint {
+                unified,
+                source: source.clone(),
+            })
+            .collect(),
+        joints_missing: Vec::new(),
+        unmapped_source_joints: source_names
+            .iter()
+            .filter(|n| !spec.joints.iter().any(|j| j == *n))
+            .map(|n| n.to_string())
+            .collect(),
+        warnings: first.warnings.clone(),
+    })
+}
+
+fn inspect_bvh(
+    path: &Path,
+    spec: Option<&CorpusSpec>,
+    fps: Option<f64>,
+) -> Result<Inspection, InspectError> {
+    let is_bvh = path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("bvh"));
+    if spec.is_none() && !is_bvh {
+        return Err(InspectError::NoCorpus {
+            path: path.to_path_buf(),
+            known: builtin_names().collect::<Vec<_>>().join(", "),
+        });
+    }
     let mut reader = BvhReader::open(path)?;
     let header = reader.header().clone();
     let (spec, corpus_guessed) = match spec {
@@ -134,15 +213,16 @@ pub fn inspect(
         file: path.to_path_buf(),
         corpus: spec.name.clone(),
         corpus_guessed,
-        format: "bvh",
+        format: Format::Bvh,
         fps: fps_resolved,
         frames,
         declared_frames: header.declared_frames,
         duration_s: frames as f64 / fps_resolved.effective,
         frames_15hz: Schedule::new(fps_resolved.effective).output_frames(frames),
+        segments: 1,
         source_joints: header.joints.iter().filter(|j| !j.is_end_site).count(),
-        end_sites: header.joints.iter().filter(|j| j.is_end_site).count(),
-        channels: header.channel_count,
+        end_sites: Some(header.joints.iter().filter(|j| j.is_end_site).count()),
+        channels: Some(header.channel_count),
         rotation_orders: rotation_orders(&header),
         joints_found,
         joints_missing,

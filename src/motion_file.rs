@@ -37,6 +37,9 @@ pub struct MotionFile {
     /// The source recording's file name (no directories: outputs must not
     /// depend on where the inputs were).
     pub source_file: String,
+    /// For a recording split at missing frames: (segment number, 15 Hz index
+    /// of its first frame within the recording).
+    pub segment: Option<(usize, usize)>,
     /// Normalised torso-centred box (lx, ux, ly, uy, lz, uz) in units of 0.69 m.
     pub workspace: Option<[f32; 6]>,
     pub features: Vec<[f32; FEATURE_DIM]>,
@@ -126,6 +129,10 @@ impl MotionFile {
         metadata.insert("fps".into(), self.fps.to_string());
         metadata.insert("corpus".into(), self.corpus.clone());
         metadata.insert("source_file".into(), self.source_file.clone());
+        if let Some((segment, first_frame)) = self.segment {
+            metadata.insert("segment".into(), segment.to_string());
+            metadata.insert("first_frame".into(), first_frame.to_string());
+        }
         if let Some(b) = self.workspace {
             let text: Vec<String> = b.iter().map(|v| v.to_string()).collect();
             metadata.insert("workspace".into(), text.join(","));
@@ -214,6 +221,16 @@ impl MotionFile {
                     })?)
                 }
             };
+        let number = |key: &str| -> Result<Option<usize>, MotionFileError> {
+            metadata
+                .get(key)
+                .map(|v| {
+                    v.parse()
+                        .map_err(|_| invalid(format!("bad `{key}` metadata `{v}`")))
+                })
+                .transpose()
+        };
+        let segment = number("segment")?.zip(number("first_frame")?);
         let mut features = Vec::new();
         for batch in builder.build().map_err(pq)? {
             let batch = batch.map_err(|e| pq(e.into()))?;
@@ -238,6 +255,7 @@ impl MotionFile {
             fps,
             corpus: get("corpus")?,
             source_file: get("source_file")?,
+            segment,
             workspace,
             features,
         })

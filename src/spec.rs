@@ -48,7 +48,7 @@ pub enum SpecError {
 }
 
 /// Native motion format of a corpus.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, serde::Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Format {
     /// BVH motion capture (BEAT, Trinity, ZEGGS).

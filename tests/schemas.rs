@@ -87,6 +87,8 @@ fn motion_file_schema_matches_the_writer() {
                 "fps": "frame rate of the rows (15)",
                 "corpus": "corpus spec name",
                 "source_file": "file name of the source recording",
+                "segment": "optional: number of this part of a recording split at missing frames (#segN)",
+                "first_frame": "optional, with segment: 15 Hz index of the first row within the whole recording",
                 "workspace": "optional: lx,ux,ly,uy,lz,uz, normalised by 0.69 m, torso-centred"
             }
         }),

@@ -4,13 +4,14 @@ use clap::Args;
 use gestadapt::check::check_representation;
 use gestadapt::load::{load, LoadError};
 
-use super::{find_spec, print_json, SourceArgs};
+use super::{print_json, SourceArgs};
 
 #[derive(Args, Debug)]
 pub struct CheckArgs {
     #[command(flatten)]
     source: SourceArgs,
-    /// Corpus spec: a built-in name (beat, trinity, zeggs) or a .toml path.
+    /// Corpus spec: a built-in name (beat, beat2, show, streamer,
+    /// ted_expressive, trinity, zeggs) or a .toml path.
     #[arg(long, value_name = "NAME")]
     corpus: String,
     /// Print the report as JSON on stdout.
@@ -19,7 +20,7 @@ pub struct CheckArgs {
 }
 
 pub fn run(args: CheckArgs) -> anyhow::Result<()> {
-    let spec = find_spec(&args.corpus)?;
+    let spec = args.source.spec(&args.corpus)?;
     let take = load(&args.source.file, &spec, args.source.fps)?;
     for warning in &take.warnings {
         log::warn!("{}: {warning}", take.path.display());

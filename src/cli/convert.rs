@@ -1,23 +1,25 @@
 //! `gestadapt convert FILE --corpus NAME [--fps F] --out OUT.parquet`.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use clap::Args;
-use gestadapt::load::load;
+use gestadapt::load::load_segments;
 use gestadapt::motion_file::MotionFile;
 use gestadapt::resample::TARGET_FPS;
 
-use super::{find_spec, print_json, spec_json, SourceArgs};
+use super::{print_json, spec_json, SourceArgs};
 
 #[derive(Args, Debug)]
 pub struct ConvertArgs {
     #[command(flatten)]
     source: SourceArgs,
-    /// Corpus spec: a built-in name (beat, trinity, zeggs) or a .toml path.
+    /// Corpus spec: a built-in name (beat, beat2, show, streamer,
+    /// ted_expressive, trinity, zeggs) or a .toml path.
     #[arg(long, value_name = "NAME")]
     corpus: String,
-    /// The motion file to write (Parquet).
+    /// The motion file to write (Parquet). A recording that missing frames
+    /// split is written as OUT.seg0.parquet, OUT.seg1.parquet, ….
     #[arg(
         long,
         value_name = "OUT.parquet",
@@ -32,49 +34,78 @@ pub struct ConvertArgs {
     print_config: bool,
 }
 
+/// `OUT.parquet` → `OUT.segN.parquet` for segment N of a split recording.
+fn segment_path(out: &Path, segment: usize) -> PathBuf {
+    let stem = out
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let name = match out.extension() {
+        Some(ext) => format!("{stem}.seg{segment}.{}", ext.to_string_lossy()),
+        None => format!("{stem}.seg{segment}"),
+    };
+    out.with_file_name(name)
+}
+
 pub fn run(args: ConvertArgs) -> anyhow::Result<()> {
-    let spec = find_spec(&args.corpus)?;
+    let spec = args.source.spec(&args.corpus)?;
     if args.print_config {
         return print_json(&spec_json(&spec, args.source.fps));
     }
     let out = args
         .out
         .expect("clap requires --out without --print-config");
-    let take = load(&args.source.file, &spec, args.source.fps)?;
-    for warning in &take.warnings {
-        log::warn!("{}: {warning}", take.path.display());
-    }
-    let features = take.features()?;
+    let takes = load_segments(&args.source.file, &spec, args.source.fps)?;
     let file_name = args
         .source
         .file
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
-    let motion = MotionFile {
-        fps: TARGET_FPS,
-        corpus: spec.name.clone(),
-        source_file: file_name,
-        workspace: None,
-        features: features.iter().map(|f| f.map(|v| v as f32)).collect(),
-    };
-    motion
-        .write(&out)
-        .with_context(|| format!("writing {}", out.display()))?;
-    log::info!(
-        "{}: {} frames at 15 Hz → {}",
-        take.path.display(),
-        motion.features.len(),
-        out.display()
-    );
+    let mut written = Vec::new();
+    for take in &takes {
+        for warning in &take.warnings {
+            log::warn!("{}: {warning}", take.path.display());
+        }
+        let features = take.features()?;
+        let path = match take.segment {
+            None => out.clone(),
+            Some(n) => segment_path(&out, n),
+        };
+        let motion = MotionFile {
+            fps: TARGET_FPS,
+            corpus: spec.name.clone(),
+            source_file: file_name.clone(),
+            segment: take.segment.map(|n| (n, take.first_frame)),
+            workspace: None,
+            features: features.iter().map(|f| f.map(|v| v as f32)).collect(),
+        };
+        motion
+            .write(&path)
+            .with_context(|| format!("writing {}", path.display()))?;
+        log::info!(
+            "{}: {} frames at 15 Hz → {}",
+            take.path.display(),
+            motion.features.len(),
+            path.display()
+        );
+        written.push(serde_json::json!({
+            "out": path,
+            "segment": take.segment,
+            "first_frame": take.first_frame,
+            "frames": motion.features.len(),
+        }));
+    }
     if args.json {
+        let first = &takes[0];
         print_json(&serde_json::json!({
-            "file": take.path,
+            "file": first.path,
             "out": out,
             "corpus": spec.name,
-            "fps": take.frame_rate,
-            "source_frames": take.source_frames,
-            "frames": motion.features.len(),
+            "fps": first.frame_rate,
+            "source_frames": first.source_frames,
+            "frames": takes.iter().map(|t| t.frames.len()).sum::<usize>(),
+            "files": written,
         }))?;
     }
     Ok(())

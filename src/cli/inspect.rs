@@ -3,14 +3,15 @@
 use clap::Args;
 use gestadapt::inspect::inspect;
 
-use super::{find_spec, print_json, SourceArgs};
+use super::{print_json, SourceArgs};
 
 #[derive(Args, Debug)]
 pub struct InspectArgs {
     #[command(flatten)]
     source: SourceArgs,
-    /// Corpus spec: a built-in name (beat, trinity, zeggs) or a .toml path.
-    /// Guessed from the skeleton when left out.
+    /// Corpus spec: a built-in name (beat, beat2, show, streamer,
+    /// ted_expressive, trinity, zeggs) or a .toml path. Guessed from the
+    /// skeleton for BVH files when left out.
     #[arg(long, value_name = "NAME")]
     corpus: Option<String>,
     /// Print the report as JSON on stdout.
@@ -19,7 +20,11 @@ pub struct InspectArgs {
 }
 
 pub fn run(args: InspectArgs) -> anyhow::Result<()> {
-    let spec = args.corpus.as_deref().map(find_spec).transpose()?;
+    let spec = args
+        .corpus
+        .as_deref()
+        .map(|c| args.source.spec(c))
+        .transpose()?;
     let report = inspect(&args.source.file, spec.as_ref(), args.source.fps)?;
     for warning in &report.warnings {
         log::warn!("{}: {warning}", report.file.display());
@@ -39,7 +44,10 @@ pub fn run(args: InspectArgs) -> anyhow::Result<()> {
             ""
         }
     );
-    println!("format      {}", report.format);
+    println!(
+        "format      {}",
+        serde_json::to_value(report.format)?.as_str().unwrap_or("?")
+    );
     println!(
         "fps         {} (from {:?}; header {header_fps}, corpus default {})",
         fps.effective, fps.source, fps.corpus_default
@@ -52,13 +60,14 @@ pub fn run(args: InspectArgs) -> anyhow::Result<()> {
         report.frames, report.frames_15hz
     );
     println!("duration    {:.2} s", report.duration_s);
-    println!(
-        "skeleton    {} joints, {} End Sites, {} channels, rotation order {}",
-        report.source_joints,
-        report.end_sites,
-        report.channels,
-        report.rotation_orders.join("/")
-    );
+    match (report.end_sites, report.channels) {
+        (Some(end_sites), Some(channels)) => println!(
+            "skeleton    {} joints, {end_sites} End Sites, {channels} channels, rotation order {}",
+            report.source_joints,
+            report.rotation_orders.join("/")
+        ),
+        _ => println!("skeleton    {} joints", report.source_joints),
+    }
     println!(
         "unified     {} of 38 joints found",
         report.joints_found.len()

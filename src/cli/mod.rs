@@ -4,6 +4,7 @@
 mod check_representation;
 mod convert;
 mod inspect;
+mod synth;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -13,8 +14,9 @@ use clap::{Args, Parser, Subcommand};
 use gestadapt::spec::{CorpusSpec, SpecError};
 
 /// Co-speech gesture corpora on one skeleton: reads native recordings (BEAT,
-/// Trinity and ZEGGS BVH takes) into the unified 38-joint skeleton and its
-/// 123-D representation at 15 Hz.
+/// Trinity and ZEGGS BVH takes, SHOW and Streamer pickles, BEAT2 npz,
+/// TED-Expressive exports) into the unified 38-joint skeleton and its 123-D
+/// representation at 15 Hz.
 #[derive(Parser, Debug)]
 #[command(name = "gestadapt", version, propagate_version = true)]
 pub struct Cli {
@@ -48,6 +50,8 @@ enum Command {
     Convert(convert::ConvertArgs),
     /// Measure how well the 123-D representation keeps a recording's geometry.
     CheckRepresentation(check_representation::CheckArgs),
+    /// Write synthetic data: the synthetic SMPL-X model (to pass as --smplx-model).
+    Synth(synth::SynthArgs),
 }
 
 /// The recording and how to read it, shared by the single-file subcommands.
@@ -58,6 +62,26 @@ struct SourceArgs {
     /// Frame rate of the file, overriding its header and the corpus default.
     #[arg(long, value_name = "F", value_parser = positive_fps)]
     fps: Option<f64>,
+    /// SMPL-X model `.npz` for the SMPL-X corpora, overriding the spec's.
+    #[arg(long, value_name = "PATH")]
+    smplx_model: Option<PathBuf>,
+}
+
+impl SourceArgs {
+    /// The corpus spec with this command line's overrides applied.
+    fn spec(&self, corpus: &str) -> anyhow::Result<CorpusSpec> {
+        let mut spec = find_spec(corpus)?;
+        if let Some(model) = &self.smplx_model {
+            let smplx = spec.smplx.as_mut().ok_or_else(|| {
+                UsageError(format!(
+                    "--smplx-model: corpus `{}` is not an SMPL-X corpus",
+                    spec.name
+                ))
+            })?;
+            smplx.model = model.clone();
+        }
+        Ok(spec)
+    }
 }
 
 fn positive_fps(text: &str) -> Result<f64, String> {
@@ -100,7 +124,8 @@ fn spec_json(spec: &CorpusSpec, fps: Option<f64>) -> serde_json::Value {
         .collect();
     serde_json::json!({
         "corpus": spec.name,
-        "format": format!("{:?}", spec.format).to_lowercase(),
+        "format": spec.format,
+        "smplx_model": spec.smplx.as_ref().map(|s| s.model.display().to_string()),
         "fps_command_line": fps,
         "fps_corpus_default": spec.default_fps,
         "metres_per_unit": spec.metres_per_unit,
@@ -121,6 +146,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Inspect(args) => inspect::run(args),
         Command::Convert(args) => convert::run(args),
         Command::CheckRepresentation(args) => check_representation::run(args),
+        Command::Synth(args) => synth::run(args),
     }?;
     Ok(ExitCode::SUCCESS)
 }

@@ -133,6 +133,12 @@ pub(super) fn load_segments(
             takes.push((first, out));
         }
     }
+    if takes.is_empty() {
+        return Err(invalid(
+            path,
+            "no frame has a detection (every skeletons_3d frame is zero)".into(),
+        ));
+    }
     let split = takes.len() > 1;
     Ok(takes
         .into_iter()
