@@ -62,7 +62,7 @@ fn generated_trinity_take_reads_maps_and_matches_the_oracle() {
     let report = inspect(&path, None, None).unwrap();
     assert_eq!(report.corpus, "trinity");
     assert!(report.corpus_guessed);
-    assert_eq!((report.source_joints, report.channels), (57, 174));
+    assert_eq!((report.source_joints, report.channels), (57, Some(174)));
     assert_eq!(report.rotation_orders, ["ZXY"]);
     assert_eq!(report.joints_found.len(), 38);
     assert!(report
