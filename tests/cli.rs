@@ -159,7 +159,9 @@ fn exit_codes_follow_the_design() {
     assert_eq!(unknown.status.code(), Some(2));
     let stderr = String::from_utf8_lossy(&unknown.stderr);
     assert!(
-        stderr.contains("unknown corpus `nope` (built in: beat, trinity, zeggs"),
+        stderr.contains(
+            "unknown corpus `nope` (built in: beat, beat2, show, streamer, ted_expressive, trinity, zeggs"
+        ),
         "{stderr}"
     );
     assert_eq!(
