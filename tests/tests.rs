@@ -11,5 +11,7 @@ mod oracle;
 mod representation;
 mod samples;
 mod schemas;
+mod smplx_corpora;
 mod synthetic;
+mod ted;
 mod trinity;

@@ -63,10 +63,11 @@ pub fn run(args: ConvertArgs) -> anyhow::Result<()> {
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
     let mut written = Vec::new();
+    // Segments of one recording share its warnings: log them once.
+    for warning in &takes[0].warnings {
+        log::warn!("{}: {warning}", takes[0].path.display());
+    }
     for take in &takes {
-        for warning in &take.warnings {
-            log::warn!("{}: {warning}", take.path.display());
-        }
         let features = take.features()?;
         let path = match take.segment {
             None => out.clone(),

@@ -56,8 +56,8 @@ pub fn run(args: InspectArgs) -> anyhow::Result<()> {
         .declared_frames
         .map_or(String::new(), |d| format!(" (header declares {d})"));
     println!(
-        "frames      {}{declared}, {} at 15 Hz",
-        report.frames, report.frames_15hz
+        "frames      {}{declared}, {} at 15 Hz in {} segment(s)",
+        report.frames, report.frames_15hz, report.segments
     );
     println!("duration    {:.2} s", report.duration_s);
     match (report.end_sites, report.channels) {

@@ -45,20 +45,19 @@ impl Arrays<'_> {
         }
     }
 
-    /// `key` as `frames` rows of `width` finite values; shapes (T, width) and
-    /// (T, 1, width) both count.
+    /// `key` as rows of `width` finite values: (frames, rows, values). Shapes
+    /// (width), (T, width) and (T, 1, width) count.
     fn rows(&self, key: &str, width: Option<usize>) -> Result<(usize, usize, Vec<f64>), LoadError> {
         let array = self
             .arrays
             .get(key)
             .ok_or_else(|| self.invalid(format!("lacks the array `{key}`")))?;
-        let shape: Vec<usize> = array.shape.iter().copied().filter(|d| *d != 1).collect();
-        let (frames, found_width) = match (shape.as_slice(), array.shape.first()) {
-            ([t, w], _) => (*t, *w),
-            ([w], Some(1)) | ([w], None) => (1, *w),
+        let (frames, found_width) = match array.shape[..] {
+            [w] => (1, w),
+            [t, w] | [t, 1, w] => (t, w),
             _ => {
                 return Err(self.invalid(format!(
-                    "`{key}` has shape {:?}, expected (frames, values)",
+                    "`{key}` has shape {:?}, expected (values), (frames, values) or (frames, 1, values)",
                     array.shape
                 )))
             }

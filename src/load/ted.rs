@@ -57,7 +57,7 @@ pub(super) fn load_segments(
     let mut npz = NpzReader::open(path)?;
     let skeletons = npz.read("skeletons_3d")?;
     let framerate = scalar_f64(path, &npz.read("framerate")?, "framerate")?;
-    if !(framerate > 0.0) {
+    if framerate <= 0.0 {
         return Err(invalid(
             path,
             format!("`framerate` must be positive, found {framerate}"),
