@@ -2,12 +2,15 @@
 //! `np.savez` and `np.savez_compressed` write them): reading into and writing
 //! from [`Array`].
 //!
-//! This module owns the `.npy` codec (header, dtype, byte order, Fortran
-//! order) and the zip container. Supported dtypes are those of
-//! [`ArrayData`]: `f4`, `f8`, `i1`–`i8`, `u1`–`u8`, `b1` and `S<n>` byte
-//! strings, little- or big-endian; Fortran-ordered data is reordered to C
-//! order on the way in. Object (`|O`, pickled), unicode (`<U`), float16,
-//! complex, datetime and structured dtypes are rejected by name.
+//! This module owns the `.npy` codec (magic, version, the header dict and
+//! its `descr` string, data length) and the zip container; the element types,
+//! byte swapping and Fortran-to-C reordering are `crate::array`'s
+//! ([`ElementType`], [`Array::from_raw`]), shared with the pickle reader.
+//! Supported dtypes are those of [`ArrayData`]: `f4`, `f8`, `i1`–`i8`,
+//! `u1`–`u8`, `b1` and `S<n>` byte strings, little- or big-endian;
+//! Fortran-ordered data is reordered to C order on the way in. Object (`|O`,
+//! pickled), unicode (`<U`), float16, complex, datetime and structured dtypes
+//! are rejected by name.
 //!
 //! Reading is lazy per entry ([`NpzReader::read`]): a caller that needs three
 //! keys of the SMPL-X model file never decodes its 120 MB `posedirs`. Writing
@@ -30,7 +33,7 @@ use zip::result::ZipError;
 use zip::write::SimpleFileOptions;
 use zip::{CompressionMethod, DateTime, ZipArchive, ZipWriter};
 
-use crate::array::{Array, ArrayData};
+use crate::array::{Array, ArrayData, ElementType, RawArrayError};
 
 const MAGIC: &[u8; 6] = b"\x93NUMPY";
 
@@ -126,117 +129,23 @@ pub enum Compression {
 // ---------------------------------------------------------------------------
 // dtype
 
-/// Element type of a `.npy` array, as far as [`ArrayData`] can hold it.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-enum Kind {
-    F32,
-    F64,
-    I8,
-    I16,
-    I32,
-    I64,
-    U8,
-    U16,
-    U32,
-    U64,
-    Bool,
-    Bytes(usize),
-}
-
-impl Kind {
-    fn item_size(self) -> usize {
-        match self {
-            Kind::I8 | Kind::U8 | Kind::Bool => 1,
-            Kind::I16 | Kind::U16 => 2,
-            Kind::F32 | Kind::I32 | Kind::U32 => 4,
-            Kind::F64 | Kind::I64 | Kind::U64 => 8,
-            Kind::Bytes(width) => width,
-        }
-    }
-
-    fn of(data: &ArrayData) -> Kind {
-        match data {
-            ArrayData::F32(_) => Kind::F32,
-            ArrayData::F64(_) => Kind::F64,
-            ArrayData::I8(_) => Kind::I8,
-            ArrayData::I16(_) => Kind::I16,
-            ArrayData::I32(_) => Kind::I32,
-            ArrayData::I64(_) => Kind::I64,
-            ArrayData::U8(_) => Kind::U8,
-            ArrayData::U16(_) => Kind::U16,
-            ArrayData::U32(_) => Kind::U32,
-            ArrayData::U64(_) => Kind::U64,
-            ArrayData::Bool(_) => Kind::Bool,
-            ArrayData::Bytes { width, .. } => Kind::Bytes(*width),
-        }
-    }
-
-    /// The little-endian descr numpy writes for this kind.
-    fn descr(self) -> String {
-        match self {
-            Kind::F32 => "<f4".into(),
-            Kind::F64 => "<f8".into(),
-            Kind::I8 => "|i1".into(),
-            Kind::I16 => "<i2".into(),
-            Kind::I32 => "<i4".into(),
-            Kind::I64 => "<i8".into(),
-            Kind::U8 => "|u1".into(),
-            Kind::U16 => "<u2".into(),
-            Kind::U32 => "<u4".into(),
-            Kind::U64 => "<u8".into(),
-            Kind::Bool => "|b1".into(),
-            Kind::Bytes(width) => format!("|S{width}"),
-        }
-    }
-}
-
 /// Parses a numpy type string such as `<f8`, `>i4`, `|b1` or `|S4` into the
-/// kind and whether its bytes are big-endian.
-fn parse_descr(descr: &str) -> Result<(Kind, bool), NpyError> {
+/// element type and whether its bytes are big-endian. A string without a
+/// byte-order character is native, as numpy reads it.
+fn parse_descr(descr: &str) -> Result<(ElementType, bool), NpyError> {
     let unsupported = |why| NpyError::Dtype {
         descr: descr.to_string(),
         why,
     };
-    let (big_endian, rest) = match descr.as_bytes().first() {
-        Some(b'<') => (false, &descr[1..]),
-        Some(b'>') => (true, &descr[1..]),
-        Some(b'|') => (false, &descr[1..]),
-        Some(b'=') => (cfg!(target_endian = "big"), &descr[1..]),
-        _ => (cfg!(target_endian = "big"), descr),
+    let (order, rest) = match descr.chars().next() {
+        Some(order @ ('<' | '>' | '|' | '=')) => (order, &descr[1..]),
+        _ => ('=', descr),
     };
     let Some(code) = rest.chars().next() else {
         return Err(unsupported("empty type string"));
     };
-    let size = &rest[code.len_utf8()..];
-    let kind = match (code, size) {
-        ('f', "4") => Kind::F32,
-        ('f', "8") => Kind::F64,
-        ('f', "2") => return Err(unsupported("float16 has no ArrayData variant")),
-        ('i', "1") => Kind::I8,
-        ('i', "2") => Kind::I16,
-        ('i', "4") => Kind::I32,
-        ('i', "8") => Kind::I64,
-        ('u', "1") => Kind::U8,
-        ('u', "2") => Kind::U16,
-        ('u', "4") => Kind::U32,
-        ('u', "8") => Kind::U64,
-        ('b', "1") => Kind::Bool,
-        ('S' | 'a', width) => match width.parse::<usize>() {
-            Ok(width) => Kind::Bytes(width),
-            Err(_) => return Err(unsupported("byte-string width is not a number")),
-        },
-        ('O', _) => return Err(unsupported("object arrays need pickle")),
-        ('U', _) => {
-            return Err(unsupported(
-                "unicode strings are not supported; store |S bytes",
-            ))
-        }
-        ('c', _) => return Err(unsupported("complex numbers are not supported")),
-        ('M' | 'm', _) => return Err(unsupported("datetimes are not supported")),
-        ('V', _) => return Err(unsupported("void/structured dtypes are not supported")),
-        _ => return Err(unsupported("unknown type code")),
-    };
-    Ok((kind, big_endian))
+    ElementType::parse(order, code, &rest[code.len_utf8()..])
+        .map_err(|error| unsupported(error.reason()))
 }
 
 // ---------------------------------------------------------------------------
@@ -427,16 +336,10 @@ pub fn read_npy<R: Read>(reader: &mut R) -> Result<Array, NpyError> {
         header: header_text.trim_end().to_string(),
         reason,
     })?;
-    let (kind, big_endian) = parse_descr(&header.descr)?;
-    let overflow = || NpyError::Overflow {
-        shape: header.shape.clone(),
-    };
-    let count = header
-        .shape
-        .iter()
-        .try_fold(1usize, |n, &d| n.checked_mul(d))
-        .ok_or_else(overflow)?;
-    let expected = count.checked_mul(kind.item_size()).ok_or_else(overflow)?;
+    let (element, big_endian) = parse_descr(&header.descr)?;
+    let expected = element
+        .data_bytes(&header.shape)
+        .map_err(|error| raw_error(error, &header.descr))?;
 
     // Read through `take` rather than preallocating `expected` bytes, so a
     // corrupt header claiming terabytes fails on the short read, not in the
@@ -456,18 +359,33 @@ pub fn read_npy<R: Read>(reader: &mut R) -> Result<Array, NpyError> {
             found: bytes.len() as u64 + trailing,
         });
     }
-    let data = decode(kind, big_endian, &bytes);
-    // Zero-width strings have no bytes to reorder (and their shape may be
-    // huge), so they skip the permutation.
-    let data = if header.fortran_order && header.shape.len() > 1 && !bytes.is_empty() {
-        reorder(&data, &fortran_to_c_order(&header.shape))
-    } else {
-        data
-    };
-    Ok(Array {
-        shape: header.shape,
-        data,
-    })
+    Array::from_raw(
+        header.shape,
+        element,
+        big_endian,
+        header.fortran_order,
+        &bytes,
+    )
+    .map_err(|error| raw_error(error, &header.descr))
+}
+
+/// The [`NpyError`] for data that does not fit its shape, naming the dtype
+/// as the header spelled it.
+fn raw_error(error: RawArrayError, descr: &str) -> NpyError {
+    match error {
+        RawArrayError::Overflow { shape } => NpyError::Overflow { shape },
+        RawArrayError::Size {
+            shape,
+            expected,
+            found,
+            ..
+        } => NpyError::DataLength {
+            shape,
+            dtype: descr.to_string(),
+            expected: expected as u64,
+            found: found as u64,
+        },
+    }
 }
 
 /// Fills as much of `buf` as the reader has; returns how much.
@@ -482,100 +400,6 @@ fn read_up_to<R: Read>(reader: &mut R, buf: &mut [u8]) -> io::Result<usize> {
         }
     }
     Ok(filled)
-}
-
-macro_rules! decode_numbers {
-    ($bytes:expr, $big:expr, $t:ty) => {{
-        const N: usize = std::mem::size_of::<$t>();
-        $bytes
-            .chunks_exact(N)
-            .map(|chunk| {
-                let raw: [u8; N] = chunk.try_into().expect("chunks_exact yields N bytes");
-                if $big {
-                    <$t>::from_be_bytes(raw)
-                } else {
-                    <$t>::from_le_bytes(raw)
-                }
-            })
-            .collect()
-    }};
-}
-
-fn decode(kind: Kind, big: bool, bytes: &[u8]) -> ArrayData {
-    match kind {
-        Kind::F32 => ArrayData::F32(decode_numbers!(bytes, big, f32)),
-        Kind::F64 => ArrayData::F64(decode_numbers!(bytes, big, f64)),
-        Kind::I8 => ArrayData::I8(decode_numbers!(bytes, big, i8)),
-        Kind::I16 => ArrayData::I16(decode_numbers!(bytes, big, i16)),
-        Kind::I32 => ArrayData::I32(decode_numbers!(bytes, big, i32)),
-        Kind::I64 => ArrayData::I64(decode_numbers!(bytes, big, i64)),
-        Kind::U8 => ArrayData::U8(bytes.to_vec()),
-        Kind::U16 => ArrayData::U16(decode_numbers!(bytes, big, u16)),
-        Kind::U32 => ArrayData::U32(decode_numbers!(bytes, big, u32)),
-        Kind::U64 => ArrayData::U64(decode_numbers!(bytes, big, u64)),
-        // numpy reads any non-zero byte as True.
-        Kind::Bool => ArrayData::Bool(bytes.iter().map(|&b| b != 0).collect()),
-        Kind::Bytes(width) => ArrayData::Bytes {
-            width,
-            data: bytes.to_vec(),
-        },
-    }
-}
-
-/// For each element in C order, its index in the Fortran-ordered data of
-/// the same shape.
-fn fortran_to_c_order(shape: &[usize]) -> Vec<usize> {
-    let count: usize = shape.iter().product();
-    let ndim = shape.len();
-    // Fortran strides: the first axis varies fastest.
-    let mut strides = vec![1usize; ndim];
-    for k in 1..ndim {
-        strides[k] = strides[k - 1] * shape[k - 1];
-    }
-    let mut index = vec![0usize; ndim];
-    let mut offset = 0usize;
-    let mut order = Vec::with_capacity(count);
-    for _ in 0..count {
-        order.push(offset);
-        // Advance the C-order multi-index (last axis fastest).
-        for k in (0..ndim).rev() {
-            index[k] += 1;
-            offset += strides[k];
-            if index[k] < shape[k] {
-                break;
-            }
-            offset -= strides[k] * shape[k];
-            index[k] = 0;
-        }
-    }
-    order
-}
-
-fn reorder(data: &ArrayData, order: &[usize]) -> ArrayData {
-    fn pick<T: Copy>(values: &[T], order: &[usize]) -> Vec<T> {
-        order.iter().map(|&i| values[i]).collect()
-    }
-    match data {
-        ArrayData::F32(v) => ArrayData::F32(pick(v, order)),
-        ArrayData::F64(v) => ArrayData::F64(pick(v, order)),
-        ArrayData::I8(v) => ArrayData::I8(pick(v, order)),
-        ArrayData::I16(v) => ArrayData::I16(pick(v, order)),
-        ArrayData::I32(v) => ArrayData::I32(pick(v, order)),
-        ArrayData::I64(v) => ArrayData::I64(pick(v, order)),
-        ArrayData::U8(v) => ArrayData::U8(pick(v, order)),
-        ArrayData::U16(v) => ArrayData::U16(pick(v, order)),
-        ArrayData::U32(v) => ArrayData::U32(pick(v, order)),
-        ArrayData::U64(v) => ArrayData::U64(pick(v, order)),
-        ArrayData::Bool(v) => ArrayData::Bool(pick(v, order)),
-        ArrayData::Bytes { width, data } => ArrayData::Bytes {
-            width: *width,
-            data: order
-                .iter()
-                .flat_map(|&i| &data[i * width..(i + 1) * width])
-                .copied()
-                .collect(),
-        },
-    }
 }
 
 /// Reads a standalone `.npy` file.
@@ -748,7 +572,7 @@ fn element_count(data: &ArrayData) -> Option<usize> {
 /// The `.npy` header block (magic to newline) numpy's `np.save` writes for
 /// this dtype and shape: version 1.0 unless the header needs 2.0, padded
 /// so the data starts on a multiple of 64 bytes.
-fn header_block(kind: Kind, shape: &[usize]) -> Vec<u8> {
+fn header_block(element: ElementType, shape: &[usize]) -> Vec<u8> {
     let shape_text = match shape {
         [] => "()".to_string(),
         [n] => format!("({n},)"),
@@ -762,7 +586,7 @@ fn header_block(kind: Kind, shape: &[usize]) -> Vec<u8> {
     };
     let dict = format!(
         "{{'descr': '{}', 'fortran_order': False, 'shape': {shape_text}, }}",
-        kind.descr()
+        element.descr(false)
     );
     let mut block = Vec::with_capacity(dict.len() + 2 * ARRAY_ALIGN);
     for (version, len_bytes) in [(1u8, 2usize), (2, 4)] {
@@ -814,8 +638,7 @@ fn write_le<W: Write, T: Copy, const N: usize>(
 /// shape; [`NpyError::Io`] from the writer.
 pub fn write_npy<W: Write>(writer: &mut W, array: &Array) -> Result<(), NpyError> {
     check_consistent(array)?;
-    let kind = Kind::of(&array.data);
-    writer.write_all(&header_block(kind, &array.shape))?;
+    writer.write_all(&header_block(ElementType::of(&array.data), &array.shape))?;
     match &array.data {
         ArrayData::F32(v) => write_le(writer, v, f32::to_le_bytes)?,
         ArrayData::F64(v) => write_le(writer, v, f64::to_le_bytes)?,
@@ -848,7 +671,7 @@ fn check_consistent(array: &Array) -> Result<(), NpyError> {
             if data.len() != needed {
                 return Err(NpyError::DataLength {
                     shape: array.shape.clone(),
-                    dtype: Kind::Bytes(*width).descr(),
+                    dtype: ElementType::Bytes(*width).descr(false),
                     expected: needed as u64,
                     found: data.len() as u64,
                 });
@@ -940,8 +763,8 @@ impl NpzWriter {
                 entry: name.to_string(),
             });
         }
-        let kind = Kind::of(&array.data);
-        let total_bytes = (array.len() as u64) * kind.item_size() as u64 + 256;
+        let item_size = ElementType::of(&array.data).item_size();
+        let total_bytes = (array.len() as u64) * item_size as u64 + 256;
         let options = SimpleFileOptions::default()
             .compression_method(match self.compression {
                 Compression::Stored => CompressionMethod::Stored,
@@ -1373,22 +1196,13 @@ for k, v in arrays.items():
     }
 
     #[test]
-    fn fortran_order_permutation_matches_a_hand_count() {
-        // Shape (2, 3): Fortran data is column by column, [a00 a10 a01 a11 a02 a12],
-        // so C element (i, j) sits at i + 2 j.
-        assert_eq!(fortran_to_c_order(&[2, 3]), [0, 2, 4, 1, 3, 5]);
-        assert_eq!(fortran_to_c_order(&[3]), [0, 1, 2]);
-        assert_eq!(fortran_to_c_order(&[2, 1, 2]), [0, 2, 1, 3]);
-    }
-
-    #[test]
     fn header_is_padded_to_64_bytes_and_switches_to_version_2_when_long() {
-        let block = header_block(Kind::F32, &[300, 3]);
+        let block = header_block(ElementType::F32, &[300, 3]);
         assert_eq!(block.len() % 64, 0);
         assert_eq!(&block[6..8], &[1, 0]);
         assert_eq!(*block.last().unwrap(), b'\n');
         // 22 000 dims of "1, " make a dict over 65 535 bytes.
-        let block = header_block(Kind::F32, &vec![1; 22_000]);
+        let block = header_block(ElementType::F32, &vec![1; 22_000]);
         assert_eq!(&block[6..8], &[2, 0]);
         assert_eq!(block.len() % 64, 0);
         let mut reader = block.as_slice().chain(&[0u8; 4][..]);
@@ -1572,7 +1386,7 @@ for k, v in arrays.items():
         let mut bytes = std::fs::read(&path).unwrap();
         // 4.0 is 0x4010_0000_0000_0000, written little-endian, so the last
         // data byte is 0x40; flipping its sign bit makes 4.0 into -4.0.
-        let header = header_block(Kind::F64, &[4]);
+        let header = header_block(ElementType::F64, &[4]);
         let at = bytes
             .windows(header.len())
             .position(|w| w == header.as_slice())

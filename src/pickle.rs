@@ -12,8 +12,9 @@
 //!   protocol 5 `numpy.core.numeric._frombuffer(buffer, dtype, shape, order)`,
 //!   and `numpy.core.multiarray.scalar(dtype, bytes)` become [`Value::Array`].
 //!   dtypes `f4 f8 i1 i2 i4 i8 u1 u2 u4 u8 b1 S<n>`, byte order `<`, `>`,
-//!   `|`, `=`; big-endian data is decoded and Fortran order reordered, so
-//!   the [`Array`] is C-ordered and native, as `crate::array` requires.
+//!   `|`, `=`; big-endian data is decoded and Fortran order reordered (by
+//!   [`Array::from_raw`], shared with the `.npy` reader), so the [`Array`] is
+//!   C-ordered and native, as `crate::array` requires.
 //! - `numpy.dtype(descr, align, copy)` with its `BUILD` state (byte order).
 //! - `_codecs.encode(str, 'latin1')`, how Python 3 writes `bytes` at
 //!   protocol 2 (the SHOW file stores all array data this way), becomes
@@ -57,7 +58,7 @@ use std::borrow::Cow;
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
-use crate::array::{Array, ArrayData};
+use crate::array::{Array, ArrayData, ElementType, RawArrayError};
 
 /// How deeply containers may nest in the result (the SHOW files nest 3
 /// deep). Deeper values are refused so that expanding, dropping, printing or
@@ -934,15 +935,15 @@ impl<'a> Machine<'a> {
             let [dtype, data] = args else {
                 return Err(bad_call(func, "(dtype, bytes)"));
             };
-            let elem = self.elem_of(*dtype)?;
+            let element = self.element_of(*dtype)?;
             let raw = self.bytes_of(*data)?;
-            return Ok(Obj::Array(make_array(Vec::new(), elem, false, &raw)?));
+            return Ok(Obj::Array(make_array(Vec::new(), element, false, &raw)?));
         }
         if func.is(NUMERIC, "_frombuffer") {
             let [buffer, dtype, shape, order] = args else {
                 return Err(bad_call(func, "(buffer, dtype, shape, order)"));
             };
-            let elem = self.elem_of(*dtype)?;
+            let element = self.element_of(*dtype)?;
             let raw = self.bytes_of(*buffer)?;
             let shape = self.shape_of(*shape)?;
             let fortran = match self.obj(*order) {
@@ -950,7 +951,7 @@ impl<'a> Machine<'a> {
                 Obj::Str(s) if s == "F" => true,
                 _ => return Err(bad_call(func, "order 'C' or 'F'")),
             };
-            return Ok(Obj::Array(make_array(shape, elem, fortran, &raw)?));
+            return Ok(Obj::Array(make_array(shape, element, fortran, &raw)?));
         }
         if func.is(&["numpy"], "dtype") {
             let descr = match args.first().map(|&id| self.obj(id)) {
@@ -1044,14 +1045,14 @@ impl<'a> Machine<'a> {
             _ => return Err(bad()),
         };
         let shape = self.shape_of(shape)?;
-        let elem = self.elem_of(dtype)?;
+        let element = self.element_of(dtype)?;
         let fortran = match self.obj(fortran) {
             Obj::Bool(b) => *b,
             Obj::Int(i) => *i != 0,
             _ => return Err(bad()),
         };
         let raw = self.bytes_of(data)?;
-        make_array(shape, elem, fortran, &raw)
+        make_array(shape, element, fortran, &raw)
     }
 
     /// `dtype.__setstate__((version, order, subarray, names, fields, ...))`.
@@ -1099,9 +1100,9 @@ impl<'a> Machine<'a> {
             .collect()
     }
 
-    fn elem_of(&self, id: Id) -> Result<Elem, E> {
+    fn element_of(&self, id: Id) -> Result<(ElementType, bool), E> {
         match self.obj(id) {
-            Obj::Dtype(dtype) => Elem::parse(dtype),
+            Obj::Dtype(dtype) => parse_dtype(dtype),
             other => Err(wrong("a numpy dtype", other)),
         }
     }
@@ -1172,210 +1173,51 @@ fn latin1(text: &str) -> Result<Vec<u8>, E> {
 }
 
 // ---------------------------------------------------------------------------
-// numpy element types and array data.
+// numpy element types and array data (shared with `.npy` in `crate::array`).
 
-/// A supported numpy element type.
-#[derive(Clone, Copy, Debug, PartialEq)]
-enum ElemType {
-    F32,
-    F64,
-    I8,
-    I16,
-    I32,
-    I64,
-    U8,
-    U16,
-    U32,
-    U64,
-    Bool,
-    /// `S<width>`: fixed-width byte strings.
-    Bytes(usize),
-}
-
-#[derive(Clone, Copy, Debug, PartialEq)]
-struct Elem {
-    ty: ElemType,
-    big_endian: bool,
-}
-
-impl Elem {
-    fn parse(dtype: &Dtype) -> Result<Elem, E> {
-        let unsupported = || E::UnsupportedDtype(format!("{}{}", dtype.order, dtype.descr));
-        if dtype.structured {
-            return Err(unsupported());
-        }
-        let kind = dtype.descr.chars().next();
-        let size: usize = dtype
-            .descr
-            .get(1..)
-            .and_then(|digits| digits.parse().ok())
-            .ok_or_else(unsupported)?;
-        let ty = match (kind, size) {
-            (Some('f'), 4) => ElemType::F32,
-            (Some('f'), 8) => ElemType::F64,
-            (Some('i'), 1) => ElemType::I8,
-            (Some('i'), 2) => ElemType::I16,
-            (Some('i'), 4) => ElemType::I32,
-            (Some('i'), 8) => ElemType::I64,
-            (Some('u'), 1) => ElemType::U8,
-            (Some('u'), 2) => ElemType::U16,
-            (Some('u'), 4) => ElemType::U32,
-            (Some('u'), 8) => ElemType::U64,
-            (Some('b'), 1) => ElemType::Bool,
-            (Some('S'), width) if width > 0 => ElemType::Bytes(width),
-            _ => return Err(unsupported()),
-        };
-        let big_endian = match dtype.order {
-            '>' => true,
-            '<' => false,
-            // '=' native; '|' not applicable (one-byte items, strings).
-            _ => cfg!(target_endian = "big"),
-        };
-        Ok(Elem { ty, big_endian })
+/// The element type and byte order (`true`: big-endian) of a dtype.
+fn parse_dtype(dtype: &Dtype) -> Result<(ElementType, bool), E> {
+    let unsupported = || E::UnsupportedDtype(format!("{}{}", dtype.order, dtype.descr));
+    if dtype.structured {
+        return Err(unsupported());
     }
-
-    /// Bytes per element.
-    fn size(self) -> usize {
-        match self.ty {
-            ElemType::I8 | ElemType::U8 | ElemType::Bool => 1,
-            ElemType::I16 | ElemType::U16 => 2,
-            ElemType::F32 | ElemType::I32 | ElemType::U32 => 4,
-            ElemType::F64 | ElemType::I64 | ElemType::U64 => 8,
-            ElemType::Bytes(width) => width,
-        }
-    }
-
-    /// Decodes C-ordered raw data whose length is a multiple of `size`.
-    fn decode(self, raw: &[u8]) -> ArrayData {
-        let big = self.big_endian;
-        match self.ty {
-            ElemType::F32 => {
-                ArrayData::F32(decode(raw, big, f32::from_le_bytes, f32::from_be_bytes))
-            }
-            ElemType::F64 => {
-                ArrayData::F64(decode(raw, big, f64::from_le_bytes, f64::from_be_bytes))
-            }
-            ElemType::I8 => ArrayData::I8(raw.iter().map(|&b| b as i8).collect()),
-            ElemType::I16 => {
-                ArrayData::I16(decode(raw, big, i16::from_le_bytes, i16::from_be_bytes))
-            }
-            ElemType::I32 => {
-                ArrayData::I32(decode(raw, big, i32::from_le_bytes, i32::from_be_bytes))
-            }
-            ElemType::I64 => {
-                ArrayData::I64(decode(raw, big, i64::from_le_bytes, i64::from_be_bytes))
-            }
-            ElemType::U8 => ArrayData::U8(raw.to_vec()),
-            ElemType::U16 => {
-                ArrayData::U16(decode(raw, big, u16::from_le_bytes, u16::from_be_bytes))
-            }
-            ElemType::U32 => {
-                ArrayData::U32(decode(raw, big, u32::from_le_bytes, u32::from_be_bytes))
-            }
-            ElemType::U64 => {
-                ArrayData::U64(decode(raw, big, u64::from_le_bytes, u64::from_be_bytes))
-            }
-            ElemType::Bool => ArrayData::Bool(raw.iter().map(|&b| b != 0).collect()),
-            ElemType::Bytes(width) => ArrayData::Bytes {
-                width,
-                data: raw.to_vec(),
-            },
-        }
-    }
-
-    fn name(self) -> String {
-        let order = if self.size() == 1 || matches!(self.ty, ElemType::Bytes(_)) {
-            '|'
-        } else if self.big_endian {
-            '>'
-        } else {
-            '<'
-        };
-        let code = match self.ty {
-            ElemType::F32 | ElemType::F64 => 'f',
-            ElemType::I8 | ElemType::I16 | ElemType::I32 | ElemType::I64 => 'i',
-            ElemType::U8 | ElemType::U16 | ElemType::U32 | ElemType::U64 => 'u',
-            ElemType::Bool => 'b',
-            ElemType::Bytes(_) => 'S',
-        };
-        format!("{order}{code}{}", self.size())
+    let mut chars = dtype.descr.chars();
+    let code = chars.next().ok_or_else(unsupported)?;
+    // numpy's dtype() reads any decimal spelling of the size (`f08`), so
+    // pass the number on as `ElementType::parse` expects it written.
+    let size: usize = chars.as_str().parse().map_err(|_| unsupported())?;
+    match ElementType::parse(dtype.order, code, &size.to_string()) {
+        // numpy pickles byte strings as `S<n>` with n > 0, never the `a`
+        // alias or zero width.
+        Ok((ElementType::Bytes(_), _)) if code != 'S' || size == 0 => Err(unsupported()),
+        Ok(parsed) => Ok(parsed),
+        Err(_) => Err(unsupported()),
     }
 }
 
-fn decode<const N: usize, T>(
+/// Checks `raw` against `shape` and the element type, then decodes it into
+/// a C-ordered, native [`Array`].
+fn make_array(
+    shape: Vec<usize>,
+    (element, big_endian): (ElementType, bool),
+    fortran: bool,
     raw: &[u8],
-    big_endian: bool,
-    le: fn([u8; N]) -> T,
-    be: fn([u8; N]) -> T,
-) -> Vec<T> {
-    raw.chunks_exact(N)
-        .map(|chunk| {
-            let bytes: [u8; N] = chunk.try_into().expect("chunks_exact yields N bytes");
-            if big_endian {
-                be(bytes)
-            } else {
-                le(bytes)
-            }
-        })
-        .collect()
-}
-
-/// Checks `raw` against `shape` and `elem`, then decodes it into a C-ordered,
-/// native [`Array`].
-fn make_array(shape: Vec<usize>, elem: Elem, fortran: bool, raw: &[u8]) -> Result<Array, E> {
-    // Multiplied in the order `Array::len` does, so that it cannot overflow.
-    let expected = shape
-        .iter()
-        .try_fold(1usize, |n, &d| n.checked_mul(d))
-        .and_then(|n| n.checked_mul(elem.size()))
-        .ok_or_else(|| E::ShapeOverflow(shape.clone()))?;
-    if raw.len() != expected {
-        return Err(E::ArraySize {
+) -> Result<Array, E> {
+    Array::from_raw(shape, element, big_endian, fortran, raw).map_err(|error| match error {
+        RawArrayError::Overflow { shape } => E::ShapeOverflow(shape),
+        RawArrayError::Size {
             shape,
-            dtype: elem.name(),
+            element,
+            big_endian,
             expected,
-            found: raw.len(),
-        });
-    }
-    let data = if fortran && shape.iter().filter(|&&d| d > 1).count() > 1 {
-        elem.decode(&fortran_to_c(raw, &shape, elem.size()))
-    } else {
-        elem.decode(raw)
-    };
-    Ok(Array { shape, data })
-}
-
-/// Reorders Fortran-ordered (first index fastest) items of `size` bytes into
-/// C order (last index fastest). `raw` holds exactly `product(shape)` items.
-fn fortran_to_c(raw: &[u8], shape: &[usize], size: usize) -> Vec<u8> {
-    // Item stride of each axis in the Fortran layout.
-    let strides: Vec<usize> = shape
-        .iter()
-        .scan(1usize, |stride, &d| {
-            let s = *stride;
-            *stride *= d;
-            Some(s)
-        })
-        .collect();
-    let mut out = Vec::with_capacity(raw.len());
-    let mut index = vec![0usize; shape.len()];
-    for _ in 0..raw.len() / size {
-        let item: usize = index.iter().zip(&strides).map(|(i, s)| i * s).sum();
-        let start = item * size;
-        out.extend_from_slice(
-            raw.get(start..start + size)
-                .expect("the item index is within the checked shape"),
-        );
-        // Advance the C-order index: last axis fastest.
-        for (i, &d) in index.iter_mut().zip(shape).rev() {
-            *i += 1;
-            if *i < d {
-                break;
-            }
-            *i = 0;
-        }
-    }
-    out
+            found,
+        } => E::ArraySize {
+            shape,
+            dtype: element.descr(big_endian),
+            expected,
+            found,
+        },
+    })
 }
 
 // ---------------------------------------------------------------------------
