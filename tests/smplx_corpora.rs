@@ -123,13 +123,27 @@ fn beat2_npz_pose_in_smplx_order_gives_the_known_answer() {
     let poses = f64_array(&[2, 165], elbow_poses(3 * 18));
     let trans = f64_array(&[2, 3], vec![0.1, 0.9, 0.2, 0.1, 0.9, 0.2]);
     let betas = f64_array(&[10], vec![0.0; 10]);
+    // BEAT2 files carry their rate; 15 here keeps both frames.
+    let rate = Array {
+        shape: vec![],
+        data: ArrayData::I64(vec![15]),
+    };
     write_npz(
         &path,
-        &[("poses", &poses), ("trans", &trans), ("betas", &betas)],
+        &[
+            ("poses", &poses),
+            ("trans", &trans),
+            ("betas", &betas),
+            ("mocap_frame_rate", &rate),
+        ],
         Compression::Deflated,
     )
     .unwrap();
-    let take = load(&path, &spec, Some(15.0)).unwrap();
+    let take = load(&path, &spec, None).unwrap();
+    assert_eq!(
+        take.frame_rate.source,
+        gestadapt::resample::FpsSource::Header
+    );
     assert_elbow_answer(&take.recording_frames());
 }
 

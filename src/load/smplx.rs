@@ -250,7 +250,14 @@ pub(super) fn load(path: &Path, spec: &CorpusSpec, fps: Option<f64>) -> Result<T
             missing,
         },
     )?;
-    let frame_rate = FrameRate::resolve(fps, None, spec.default_fps);
+    // BEAT2 files say their rate (`mocap_frame_rate`); SHOW and Streamer
+    // pickles do not, and take the corpus default.
+    let file_fps = arrays
+        .arrays
+        .get("mocap_frame_rate")
+        .and_then(|a| a.to_f64()?.first().copied())
+        .filter(|v| v.is_finite() && *v > 0.0);
+    let frame_rate = FrameRate::resolve(fps, file_fps, spec.default_fps);
     let schedule = Schedule::new(frame_rate.effective);
     let frames_15hz = schedule
         .positions(source.len() as u64)
