@@ -232,12 +232,8 @@ pub(super) fn load(path: &Path, spec: &CorpusSpec, fps: Option<f64>) -> Result<T
         arrays: read_arrays(path, spec.format)?,
     };
     let model = SmplxModel::load(&smplx.model)?;
-    let (_, _, betas) = arrays.rows(&smplx.betas_key, None)?;
-    let width = arrays.arrays[&smplx.betas_key]
-        .shape
-        .last()
-        .copied()
-        .unwrap_or(1);
+    // (S,), (1, S) or (T, S): the first row is the subject's shape.
+    let (_, width, betas) = arrays.rows(&smplx.betas_key, None)?;
     let rest = model.rest_joints(&betas[..width.min(betas.len())]);
     let source = frames(&arrays, smplx, &model)?;
     if source.is_empty() {
