@@ -18,7 +18,18 @@ fn main() -> ExitCode {
     match cli::run(args) {
         Ok(code) => code,
         Err(err) => {
-            eprintln!("error: {err:#}");
+            // Library errors already name their cause in their message; print
+            // each layer of the chain once.
+            let mut message = String::new();
+            for layer in err.chain().map(|e| e.to_string()) {
+                if !message.contains(&layer) {
+                    if !message.is_empty() {
+                        message.push_str(": ");
+                    }
+                    message.push_str(&layer);
+                }
+            }
+            eprintln!("error: {message}");
             ExitCode::from(cli::exit_code(&err))
         }
     }

@@ -176,6 +176,42 @@ fn exit_codes_follow_the_design() {
     assert_eq!(missing.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&missing.stderr).contains("/nonexistent/take.bvh"));
     assert_eq!(gestadapt(&["--help"]).status.code(), Some(0));
+    // Only BVH corpora are guessed; other files need --corpus (usage, 2).
+    assert_eq!(gestadapt(&["inspect", "clip.pkl"]).status.code(), Some(2));
+    assert_eq!(
+        gestadapt(&[
+            "inspect",
+            "x.bvh",
+            "--corpus",
+            "beat",
+            "--smplx-model",
+            "m.npz"
+        ])
+        .status
+        .code(),
+        Some(2)
+    );
+    // A missing SMPL-X model says how to get one, once.
+    let dir = tempfile::tempdir().unwrap();
+    let clip = dir.path().join("clip.pkl");
+    std::fs::write(&clip, b"\x80\x02}q\x00.").unwrap();
+    let output = gestadapt(&[
+        "convert",
+        clip.to_str().unwrap(),
+        "--corpus",
+        "show",
+        "--smplx-model",
+        "/nonexistent/m.npz",
+        "--out",
+        "o.parquet",
+    ]);
+    assert_eq!(output.status.code(), Some(1));
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(
+        stderr.contains("corpus `show` needs an SMPL-X model (pass --smplx-model PATH"),
+        "{stderr}"
+    );
+    assert_eq!(stderr.matches("No such file").count(), 1, "{stderr}");
 }
 
 #[test]

@@ -11,6 +11,7 @@ use std::process::ExitCode;
 
 use anyhow::Context;
 use clap::{Args, Parser, Subcommand};
+use gestadapt::inspect::InspectError;
 use gestadapt::spec::{CorpusSpec, SpecError};
 
 /// Co-speech gesture corpora on one skeleton: reads native recordings (BEAT,
@@ -98,9 +99,11 @@ struct UsageError(String);
 
 /// Exit code for an error: 2 for usage and configuration, 1 otherwise.
 pub fn exit_code(err: &anyhow::Error) -> u8 {
-    let usage = err
-        .chain()
-        .any(|e| e.is::<SpecError>() || e.is::<UsageError>());
+    let usage = err.chain().any(|e| {
+        e.is::<SpecError>()
+            || e.is::<UsageError>()
+            || matches!(e.downcast_ref(), Some(InspectError::NoCorpus { .. }))
+    });
     if usage {
         2
     } else {

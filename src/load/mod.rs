@@ -32,6 +32,11 @@ pub enum LoadError {
     Npz(#[from] crate::npz::NpzError),
     #[error(transparent)]
     Smplx(#[from] crate::smplx::SmplxError),
+    #[error("corpus `{corpus}` needs an SMPL-X model (pass --smplx-model PATH; `gestadapt synth` writes a synthetic one): {source}")]
+    Model {
+        corpus: String,
+        source: crate::smplx::SmplxError,
+    },
     #[error("{}: {message}", path.display())]
     Invalid { path: PathBuf, message: String },
     #[error("{}: has {segments} segments (missing frames split it); load it with `load_segments`", path.display())]

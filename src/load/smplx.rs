@@ -231,7 +231,10 @@ pub(super) fn load(path: &Path, spec: &CorpusSpec, fps: Option<f64>) -> Result<T
         path,
         arrays: read_arrays(path, spec.format)?,
     };
-    let model = SmplxModel::load(&smplx.model)?;
+    let model = SmplxModel::load(&smplx.model).map_err(|source| LoadError::Model {
+        corpus: spec.name.clone(),
+        source,
+    })?;
     // (S,), (1, S) or (T, S): the first row is the subject's shape.
     let (_, width, betas) = arrays.rows(&smplx.betas_key, None)?;
     let rest = model.rest_joints(&betas[..width.min(betas.len())]);
