@@ -35,7 +35,7 @@ pub enum LoadError {
     #[error("corpus `{corpus}` needs an SMPL-X model (pass --smplx-model PATH; `gestadapt synth` writes a synthetic one): {source}")]
     Model {
         corpus: String,
-        source: crate::smplx::SmplxError,
+        source: Box<crate::smplx::SmplxError>,
     },
     #[error("{}: {message}", path.display())]
     Invalid { path: PathBuf, message: String },

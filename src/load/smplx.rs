@@ -233,7 +233,7 @@ pub(super) fn load(path: &Path, spec: &CorpusSpec, fps: Option<f64>) -> Result<T
     };
     let model = SmplxModel::load(&smplx.model).map_err(|source| LoadError::Model {
         corpus: spec.name.clone(),
-        source,
+        source: Box::new(source),
     })?;
     // (S,), (1, S) or (T, S): the first row is the subject's shape.
     let (_, width, betas) = arrays.rows(&smplx.betas_key, None)?;
