@@ -20,4 +20,5 @@ pub mod resample;
 pub mod skeleton;
 pub mod smplx;
 pub mod spec;
+pub mod split;
 pub mod unify;
