@@ -1,7 +1,11 @@
-//! A safe reader of Python pickles as the SHOW and Streamer motion corpora
-//! ship them: nested dicts, lists and tuples of numbers, strings and numpy
-//! arrays, written by `pickle.dump` at protocol 2 (often from torch code)
-//! or 4/5.
+//! A safe reader, and a writer, of Python pickles as the SHOW and Streamer
+//! motion corpora ship them: nested dicts, lists and tuples of numbers,
+//! strings and numpy arrays, written by `pickle.dump` at protocol 2 (often
+//! from torch code) or 4/5.
+//!
+//! Reading ([`parse`], [`load`]) is described first; writing ([`to_bytes`],
+//! [`write()`]) produces protocol-2 pickles encoded as Python 3 and numpy
+//! write them (see the last section).
 //!
 //! Nothing in a pickle is ever executed. The reader is a small stack machine
 //! that knows what a handful of globals *mean* and turns everything else into
@@ -53,6 +57,22 @@
 //! [`EXPANSION_SLACK`]). Otherwise work is linear in the input, and so is
 //! memory: at worst about 100 bytes of objects, stack and memo per input
 //! byte (a run of one-byte opcodes), plus the value itself.
+//!
+//! # Writing
+//!
+//! [`to_bytes`] and [`write()`] serialise a [`Value`] as `pickle.dump(v, f,
+//! protocol=2)` with numpy would, for files the project writes in the
+//! corpora's own form (the synthesiser's SHOW/Streamer-style motion files):
+//! `BINUNICODE` text, `BININT*`/`LONG1` ints, `BINFLOAT` floats, bytes as
+//! `_codecs.encode(<latin-1 text>, 'latin1')` (protocol 2 has no bytes
+//! opcode), dicts and lists filled by `SETITEMS`/`APPENDS` in batches of
+//! 1000, and each array as numpy's `_reconstruct` plus `BUILD` state, with
+//! `numpy.core.multiarray` as the module name (numpy 1.x and 2.x read it),
+//! little-endian dtypes and C-ordered data; 0-d arrays stay 0-d arrays.
+//! CPython reads the result back as the same Python values, and [`parse`]
+//! as the same [`Value`]. A [`Value::Opaque`] has no data to write and is
+//! an error, as are unhashable dict keys and arrays whose data does not
+//! fit their shape.
 
 use std::borrow::Cow;
 use std::collections::HashMap;
@@ -1330,6 +1350,641 @@ fn payload_bytes(obj: &Obj) -> u64 {
         _ => 0,
     };
     n as u64
+}
+
+// ---------------------------------------------------------------------------
+// Writing: protocol 2, as CPython and numpy write it.
+
+/// Why a [`Value`] cannot be written as a pickle.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum PickleWriteErrorKind {
+    /// A [`Value::Opaque`]: a reference to Python code whose data was
+    /// dropped when it was read.
+    #[error("opaque object {module}.{name} stands for Python code, not data")]
+    Opaque { module: String, name: String },
+    /// A list, dict, set or array as a dict key or set item: `pickle.load`
+    /// would fail on it.
+    #[error("a {0} cannot be a dict key or set item: Python cannot hash it")]
+    Unhashable(&'static str),
+    /// The array's data does not fit its shape.
+    #[error(
+        "array of shape {shape:?} and dtype {dtype} needs {expected} data bytes, holds {found}"
+    )]
+    ArraySize {
+        shape: Vec<usize>,
+        dtype: String,
+        expected: usize,
+        found: usize,
+    },
+    /// The array's byte size does not fit numpy's signed 64-bit sizes.
+    #[error("array shape {0:?} is too large for numpy")]
+    ShapeOverflow(Vec<usize>),
+    /// `|S0`: numpy makes no arrays of zero-width strings.
+    #[error("zero-width byte strings (|S0) are not a numpy array dtype")]
+    ZeroWidthBytes,
+    /// More than [`MAX_DEPTH`] containers nested, which [`parse`] refuses.
+    #[error("nesting deeper than {0} levels")]
+    TooDeep(usize),
+    /// A str, or bytes (written as latin-1 text), whose UTF-8 form does not
+    /// fit BINUNICODE's 4-byte length.
+    #[error("{what} of {len} UTF-8 bytes does not fit protocol 2 (4 GiB at most)")]
+    TooLong { what: &'static str, len: usize },
+}
+
+/// A value that cannot be pickled, or a pickle file that cannot be written.
+#[derive(Debug, thiserror::Error)]
+pub enum PickleWriteError {
+    /// `at` says where in the value, as Python indexing from `value`:
+    /// `value["losses"]["loss"]`, `value[2]` (of a list or tuple),
+    /// `value[key 0]` (the first key of a dict itself), `value[item 1]` (of
+    /// a set). `file` is the file [`write()`] was asked for; nothing was
+    /// created.
+    #[error("{}cannot pickle {at}: {kind}", file_prefix(.file.as_deref()))]
+    Value {
+        file: Option<PathBuf>,
+        at: String,
+        kind: PickleWriteErrorKind,
+    },
+    #[error("{}: {source}", path.display())]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+fn file_prefix(file: Option<&Path>) -> String {
+    file.map(|f| format!("{}: ", f.display()))
+        .unwrap_or_default()
+}
+
+/// Serialises a value as a protocol-2 pickle, as Python 3's `pickle.dump(v,
+/// f, protocol=2)` writes it, which CPython's `pickle.load` (with numpy
+/// 1.x or 2.x installed for arrays) reads back as the same dicts, lists,
+/// tuples, sets, `str`, `bytes`, `int`s, `float`s (bit for bit, NaNs
+/// included), bools, `None` and C-ordered, little-endian `numpy.ndarray`s.
+/// [`parse`] reads it back equal, except that a top-level list of exactly
+/// one dict is unwrapped by [`parse`] as it always is.
+///
+/// - A 0-d array (empty shape) is written as a 0-d `ndarray`, as SHOW's
+///   `focal_length` is, not as a numpy scalar.
+/// - Arrays are written as numpy does at protocol 2:
+///   `numpy.core.multiarray._reconstruct(numpy.ndarray, (0,), b'b')` and
+///   `BUILD (1, shape, dtype, False, data)`, the dtype being
+///   `numpy.dtype('f4', False, True)` with `BUILD (3, '<', None, None,
+///   None, -1, -1, 0)` (`'|'` and, for `S<n>`, `n, 1` where numpy writes
+///   them). The `numpy.core` module name is what numpy 1.x has and numpy
+///   2.x still reads, without a warning.
+/// - `bytes` (array data included) are `_codecs.encode(<latin-1 text>,
+///   'latin1')`, Python 3's form at protocol 2, which has no bytes opcode;
+///   `b''` is `__builtin__.bytes()`, as CPython writes it.
+/// - A set is `__builtin__.set([items])`, as CPython writes it.
+/// - Written once and then memoized (`BINPUT`/`BINGET`): each global,
+///   `'latin1'`, each dtype, and the objects CPython keeps as singletons
+///   (`''` and one-character latin-1 `str`s, `b''` and one-byte `bytes`).
+///   These are what CPython's pickler, which memoizes by identity, shares
+///   when it dumps the same values (as loaded from us, arrays rebuilt with
+///   canonical dtypes), so after `pickletools.optimize` (which drops unused
+///   `BINPUT`s and renumbers) the output equals CPython's own protocol-2
+///   dump byte for byte (tested with numpy 2, whose `numpy._core` module
+///   name is put back to `numpy.core` for the comparison).
+/// - Keys that are equal in Python (`1`, `1.0` and `True`; a repeated
+///   key) are all written; `pickle.load` keeps the last value, as
+///   [`Value::get`] does.
+///
+/// Opcodes written: `PROTO 2`, `NONE`, `NEWTRUE`, `NEWFALSE`, `BININT1`,
+/// `BININT2`, `BININT`, `LONG1`, `BINFLOAT`, `BINUNICODE`, `EMPTY_TUPLE`,
+/// `TUPLE1..3`, `MARK`+`TUPLE`, `EMPTY_LIST`, `APPEND`, `APPENDS`,
+/// `EMPTY_DICT`, `SETITEM`, `SETITEMS` (in batches of 1000, and `APPEND`
+/// or `SETITEM` only for a lone item, as CPython's `_pickle` writes them),
+/// `GLOBAL`, `REDUCE`, `BUILD`, `BINPUT`/`LONG_BINPUT`,
+/// `BINGET`/`LONG_BINGET`, `STOP`.
+///
+/// Errors ([`PickleWriteError::Value`], naming where): a [`Value::Opaque`];
+/// an unhashable dict key or set item (list, dict, set, array, or a tuple
+/// holding one); an array whose data does not fit its shape, whose byte
+/// size exceeds `i64`, or of `|S0`; nesting deeper than [`MAX_DEPTH`]; a
+/// str or bytes of 4 GiB or more in UTF-8.
+pub fn to_bytes(value: &Value) -> Result<Vec<u8>, PickleWriteError> {
+    let mut writer = Writer {
+        out: vec![PROTO, 2],
+        memo: HashMap::new(),
+        path: Vec::new(),
+    };
+    writer.value(value, 0, false)?;
+    writer.out.push(STOP);
+    Ok(writer.out)
+}
+
+/// Writes `value` as a protocol-2 pickle file (see [`to_bytes`]): to a
+/// temporary file beside `path`, synced, then renamed over `path`, so a
+/// killed run never leaves a partial file.
+///
+/// Errors: [`PickleWriteError::Value`] (with `file` set) before anything is
+/// created; [`PickleWriteError::Io`] naming `path`.
+pub fn write(path: &Path, value: &Value) -> Result<(), PickleWriteError> {
+    use std::io::Write as _;
+    let bytes = to_bytes(value).map_err(|error| match error {
+        PickleWriteError::Value { at, kind, .. } => PickleWriteError::Value {
+            file: Some(path.to_path_buf()),
+            at,
+            kind,
+        },
+        other => other,
+    })?;
+    let io = |source| PickleWriteError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let dir = match path.parent() {
+        Some(dir) if !dir.as_os_str().is_empty() => dir,
+        _ => Path::new("."),
+    };
+    let mut temp = tempfile::Builder::new()
+        .prefix(".pickle-partial-")
+        .tempfile_in(dir)
+        .map_err(io)?;
+    temp.write_all(&bytes).map_err(io)?;
+    temp.as_file().sync_all().map_err(io)?;
+    temp.persist(path).map_err(|e| io(e.error))?;
+    Ok(())
+}
+
+/// An object written once and then fetched from the memo: what CPython's
+/// pickler (whose memo goes by object identity) shares too.
+#[derive(Clone, Debug, PartialEq, Eq, Hash)]
+enum Shared {
+    Global(&'static str, &'static str),
+    /// The `'latin1'` argument of `_codecs.encode` (one interned constant).
+    Latin1,
+    /// A built `numpy.dtype`, by its type string (`<f4`): numpy arrays of
+    /// one type share one dtype object.
+    Dtype(String),
+    /// `''` or a one-character latin-1 `str`: CPython singletons.
+    Str(String),
+    /// `b''` or one-byte `bytes` (numpy's `b'b'` among them): CPython
+    /// singletons.
+    Bytes(Vec<u8>),
+}
+
+/// One step of the way from the root to a value, for error messages.
+enum Step<'v> {
+    /// Item of a list or tuple.
+    Index(usize),
+    /// The `n`th key of a dict itself.
+    Key(usize),
+    /// The value under the `n`th key of a dict.
+    Under(&'v Value, usize),
+    /// The `n`th item of a set.
+    Item(usize),
+}
+
+/// Python's `repr` of a key, where it is short and plain.
+fn key_text(key: &Value) -> Option<String> {
+    Some(match key {
+        Value::Str(s) => format!("{s:?}"),
+        Value::Int(i) => i.to_string(),
+        Value::Bool(b) => if *b { "True" } else { "False" }.into(),
+        Value::None => "None".into(),
+        _ => return None,
+    })
+}
+
+/// CPython's batch size for APPENDS and SETITEMS.
+const BATCH: usize = 1000;
+
+struct Writer<'v> {
+    out: Vec<u8>,
+    /// Memo index of each shared object written so far.
+    memo: HashMap<Shared, u32>,
+    /// Where the value being written sits, from the root.
+    path: Vec<Step<'v>>,
+}
+
+impl<'v> Writer<'v> {
+    fn fail(&self, kind: PickleWriteErrorKind) -> PickleWriteError {
+        let mut at = String::from("value");
+        for step in &self.path {
+            match step {
+                Step::Index(i) => at.push_str(&format!("[{i}]")),
+                Step::Key(n) => at.push_str(&format!("[key {n}]")),
+                Step::Under(key, n) => match key_text(key) {
+                    Some(text) => at.push_str(&format!("[{text}]")),
+                    None => at.push_str(&format!("[value of key {n}]")),
+                },
+                Step::Item(n) => at.push_str(&format!("[item {n}]")),
+            }
+        }
+        PickleWriteError::Value {
+            file: None,
+            at,
+            kind,
+        }
+    }
+
+    /// Writes `value`, which sits inside `depth` containers; `key`: it is
+    /// (part of) a dict key or set item, so must be hashable.
+    fn value(&mut self, value: &'v Value, depth: usize, key: bool) -> Result<(), PickleWriteError> {
+        use PickleWriteErrorKind as W;
+        let container = matches!(
+            value,
+            Value::List(_) | Value::Tuple(_) | Value::Dict(_) | Value::Set(_)
+        );
+        // As `parse` counts: the deepest value it reads sits inside
+        // MAX_DEPTH - 1 containers.
+        if container && depth >= MAX_DEPTH {
+            return Err(self.fail(W::TooDeep(MAX_DEPTH)));
+        }
+        if key
+            && matches!(
+                value,
+                Value::List(_) | Value::Dict(_) | Value::Set(_) | Value::Array(_)
+            )
+        {
+            return Err(self.fail(W::Unhashable(value.kind())));
+        }
+        match value {
+            Value::None => self.out.push(NONE),
+            Value::Bool(b) => self.out.push(if *b { NEWTRUE } else { NEWFALSE }),
+            Value::Int(i) => self.int(*i),
+            Value::Float(f) => {
+                self.out.push(BINFLOAT);
+                self.out.extend_from_slice(&f.to_be_bytes());
+            }
+            Value::Str(s) => {
+                let result = self.text(s, "str");
+                result.map_err(|kind| self.fail(kind))?;
+            }
+            Value::Bytes(b) => {
+                let result = self.bytes(b);
+                result.map_err(|kind| self.fail(kind))?;
+            }
+            Value::Tuple(items) => {
+                if items.is_empty() {
+                    self.out.push(EMPTY_TUPLE);
+                    return Ok(());
+                }
+                if items.len() > 3 {
+                    self.out.push(MARK);
+                }
+                for (i, item) in items.iter().enumerate() {
+                    self.path.push(Step::Index(i));
+                    self.value(item, depth + 1, key)?;
+                    self.path.pop();
+                }
+                self.out.push(match items.len() {
+                    1 => TUPLE1,
+                    2 => TUPLE2,
+                    3 => TUPLE3,
+                    _ => TUPLE,
+                });
+            }
+            Value::List(items) => {
+                self.out.push(EMPTY_LIST);
+                self.appends(items, depth, false, Step::Index)?;
+            }
+            Value::Set(items) => {
+                self.global("__builtin__", "set");
+                self.out.push(EMPTY_LIST);
+                self.appends(items, depth, true, Step::Item)?;
+                self.out.extend_from_slice(&[TUPLE1, REDUCE]);
+            }
+            Value::Dict(pairs) => {
+                // Batched as lists are (see `appends`).
+                self.out.push(EMPTY_DICT);
+                let lone = pairs.len() == 1;
+                for (batch, chunk) in pairs.chunks(BATCH).enumerate() {
+                    if !lone {
+                        self.out.push(MARK);
+                    }
+                    for (j, (k, v)) in chunk.iter().enumerate() {
+                        let n = batch * BATCH + j;
+                        self.path.push(Step::Key(n));
+                        self.value(k, depth + 1, true)?;
+                        self.path.pop();
+                        self.path.push(Step::Under(k, n));
+                        self.value(v, depth + 1, false)?;
+                        self.path.pop();
+                    }
+                    self.out.push(if lone { SETITEM } else { SETITEMS });
+                }
+            }
+            Value::Array(array) => {
+                let result = self.array(array);
+                result.map_err(|kind| self.fail(kind))?;
+            }
+            Value::Opaque { module, name } => {
+                return Err(self.fail(W::Opaque {
+                    module: module.clone(),
+                    name: name.clone(),
+                }))
+            }
+        }
+        Ok(())
+    }
+
+    /// The items of a list just written, as CPython's `_pickle` batches
+    /// them: a lone item with APPEND; otherwise each batch of up to 1000,
+    /// even a last one of one item, between MARK and APPENDS.
+    fn appends(
+        &mut self,
+        items: &'v [Value],
+        depth: usize,
+        key: bool,
+        step: fn(usize) -> Step<'v>,
+    ) -> Result<(), PickleWriteError> {
+        let lone = items.len() == 1;
+        for (batch, chunk) in items.chunks(BATCH).enumerate() {
+            if !lone {
+                self.out.push(MARK);
+            }
+            for (j, item) in chunk.iter().enumerate() {
+                self.path.push(step(batch * BATCH + j));
+                self.value(item, depth + 1, key)?;
+                self.path.pop();
+            }
+            self.out.push(if lone { APPEND } else { APPENDS });
+        }
+        Ok(())
+    }
+
+    /// An int as CPython's `save_long` writes it at protocol 2.
+    fn int(&mut self, v: i64) {
+        if let Ok(b) = u8::try_from(v) {
+            self.out.extend_from_slice(&[BININT1, b]);
+        } else if let Ok(w) = u16::try_from(v) {
+            self.out.push(BININT2);
+            self.out.extend_from_slice(&w.to_le_bytes());
+        } else if let Ok(i) = i32::try_from(v) {
+            self.out.push(BININT);
+            self.out.extend_from_slice(&i.to_le_bytes());
+        } else {
+            // The shortest little-endian two's complement, as
+            // pickle.encode_long: drop top bytes that only repeat the sign.
+            let bytes = v.to_le_bytes();
+            let mut len = bytes.len();
+            while len > 1 {
+                let (last, prev) = (bytes[len - 1], bytes[len - 2]);
+                let redundant =
+                    (last == 0x00 && prev & 0x80 == 0) || (last == 0xff && prev & 0x80 != 0);
+                if !redundant {
+                    break;
+                }
+                len -= 1;
+            }
+            self.out.extend_from_slice(&[LONG1, len as u8]);
+            self.out.extend_from_slice(&bytes[..len]);
+        }
+    }
+
+    /// BINUNICODE: a 4-byte length and UTF-8; shared if a CPython
+    /// singleton.
+    fn text(&mut self, s: &str, what: &'static str) -> Result<(), PickleWriteErrorKind> {
+        let mut chars = s.chars();
+        let singleton = match (chars.next(), chars.next()) {
+            (None, _) => true,
+            (Some(c), None) => u32::from(c) < 256,
+            _ => false,
+        };
+        if singleton {
+            return self.shared(Shared::Str(s.to_owned()), |w| w.text_once(s, what));
+        }
+        self.text_once(s, what)
+    }
+
+    fn text_once(&mut self, s: &str, what: &'static str) -> Result<(), PickleWriteErrorKind> {
+        let len = u32::try_from(s.len())
+            .map_err(|_| PickleWriteErrorKind::TooLong { what, len: s.len() })?;
+        self.out.push(BINUNICODE);
+        self.out.extend_from_slice(&len.to_le_bytes());
+        self.out.extend_from_slice(s.as_bytes());
+        Ok(())
+    }
+
+    /// `bytes` as CPython writes them at protocol 2; shared if a CPython
+    /// singleton.
+    fn bytes(&mut self, b: &[u8]) -> Result<(), PickleWriteErrorKind> {
+        match b {
+            [] => self.shared(Shared::Bytes(Vec::new()), |w| {
+                w.global("__builtin__", "bytes");
+                w.out.extend_from_slice(&[EMPTY_TUPLE, REDUCE]);
+                Ok(())
+            }),
+            [x] => self.shared(Shared::Bytes(b.to_vec()), |w| {
+                w.global("_codecs", "encode");
+                w.text(&char::from(*x).to_string(), "str")?;
+                w.shared(Shared::Latin1, |w| w.text_once("latin1", "str"))?;
+                w.out.extend_from_slice(&[TUPLE2, REDUCE]);
+                Ok(())
+            }),
+            _ => self.latin1_bytes(b),
+        }
+    }
+
+    /// `_codecs.encode(<bytes as latin-1 text>, 'latin1')`, the text
+    /// written straight from the bytes.
+    fn latin1_bytes(&mut self, b: &[u8]) -> Result<(), PickleWriteErrorKind> {
+        // Bytes 0x80-0xff become two-byte UTF-8 characters U+0080-U+00FF.
+        let len = b.len() + b.iter().filter(|&&x| x >= 0x80).count();
+        let len32 = u32::try_from(len).map_err(|_| PickleWriteErrorKind::TooLong {
+            what: "bytes (as latin-1 text)",
+            len,
+        })?;
+        self.global("_codecs", "encode");
+        self.out.reserve(len + 16);
+        self.out.push(BINUNICODE);
+        self.out.extend_from_slice(&len32.to_le_bytes());
+        for &x in b {
+            if x < 0x80 {
+                self.out.push(x);
+            } else {
+                self.out
+                    .extend_from_slice(&[0xc0 | (x >> 6), 0x80 | (x & 0x3f)]);
+            }
+        }
+        self.shared(Shared::Latin1, |w| w.text_once("latin1", "str"))?;
+        self.out.extend_from_slice(&[TUPLE2, REDUCE]);
+        Ok(())
+    }
+
+    /// A GLOBAL, memoized.
+    fn global(&mut self, module: &'static str, name: &'static str) {
+        let written = self.shared(Shared::Global(module, name), |w| {
+            w.out.push(GLOBAL);
+            for part in [module, name] {
+                w.out.extend_from_slice(part.as_bytes());
+                w.out.push(b'\n');
+            }
+            Ok(())
+        });
+        written.expect("writing a GLOBAL cannot fail");
+    }
+
+    /// Fetches `key` from the memo, or writes it with `write` and memoizes
+    /// it.
+    fn shared(
+        &mut self,
+        key: Shared,
+        write: impl FnOnce(&mut Self) -> Result<(), PickleWriteErrorKind>,
+    ) -> Result<(), PickleWriteErrorKind> {
+        match self.memo.get(&key) {
+            Some(&index) => self.memo_get(index),
+            None => {
+                write(self)?;
+                self.memo_put(key);
+            }
+        }
+        Ok(())
+    }
+
+    fn memo_put(&mut self, key: Shared) {
+        let index = u32::try_from(self.memo.len()).expect("fewer than 2^32 shared objects");
+        match u8::try_from(index) {
+            Ok(i) => self.out.extend_from_slice(&[BINPUT, i]),
+            Err(_) => {
+                self.out.push(LONG_BINPUT);
+                self.out.extend_from_slice(&index.to_le_bytes());
+            }
+        }
+        self.memo.insert(key, index);
+    }
+
+    fn memo_get(&mut self, index: u32) {
+        match u8::try_from(index) {
+            Ok(i) => self.out.extend_from_slice(&[BINGET, i]),
+            Err(_) => {
+                self.out.push(LONG_BINGET);
+                self.out.extend_from_slice(&index.to_le_bytes());
+            }
+        }
+    }
+
+    /// An ndarray as numpy's `__reduce__` gives it at protocol 2.
+    fn array(&mut self, array: &Array) -> Result<(), PickleWriteErrorKind> {
+        use PickleWriteErrorKind as W;
+        let element = ElementType::of(&array.data);
+        if element == ElementType::Bytes(0) {
+            return Err(W::ZeroWidthBytes);
+        }
+        let overflow = || W::ShapeOverflow(array.shape.clone());
+        // numpy's own check on load: itemsize times each dimension in turn
+        // must stay within npy_intp.
+        let mut dims = Vec::with_capacity(array.shape.len());
+        let mut expected = i64::try_from(element.item_size()).map_err(|_| overflow())?;
+        for &d in &array.shape {
+            let d = i64::try_from(d).map_err(|_| overflow())?;
+            expected = expected.checked_mul(d).ok_or_else(overflow)?;
+            dims.push(d);
+        }
+        let expected = usize::try_from(expected).map_err(|_| overflow())?;
+        let descr = element.descr(false);
+        let found = data_len(&array.data);
+        if found != expected {
+            return Err(W::ArraySize {
+                shape: array.shape.clone(),
+                dtype: descr,
+                expected,
+                found,
+            });
+        }
+        self.global("numpy.core.multiarray", "_reconstruct");
+        self.global("numpy", "ndarray");
+        self.out.extend_from_slice(&[BININT1, 0, TUPLE1]);
+        self.bytes(b"b")?;
+        self.out
+            .extend_from_slice(&[TUPLE3, REDUCE, MARK, BININT1, 1]);
+        match dims.len() {
+            0 => self.out.push(EMPTY_TUPLE),
+            n => {
+                if n > 3 {
+                    self.out.push(MARK);
+                }
+                for &d in &dims {
+                    self.int(d);
+                }
+                self.out.push(match n {
+                    1 => TUPLE1,
+                    2 => TUPLE2,
+                    3 => TUPLE3,
+                    _ => TUPLE,
+                });
+            }
+        }
+        self.dtype(element, descr)?;
+        self.out.push(NEWFALSE); // C order
+        self.bytes(&le_data(&array.data))?;
+        self.out.extend_from_slice(&[TUPLE, BUILD]);
+        Ok(())
+    }
+
+    /// `numpy.dtype(code, False, True)` and its state, memoized once built
+    /// (between REDUCE and BUILD, as pickle memoizes it).
+    fn dtype(&mut self, element: ElementType, descr: String) -> Result<(), PickleWriteErrorKind> {
+        let key = Shared::Dtype(descr.clone());
+        if let Some(&index) = self.memo.get(&key) {
+            self.memo_get(index);
+            return Ok(());
+        }
+        let (order, code) = descr.split_at(1);
+        self.global("numpy", "dtype");
+        self.text(code, "str")?;
+        self.out
+            .extend_from_slice(&[NEWFALSE, NEWTRUE, TUPLE3, REDUCE]);
+        self.memo_put(key);
+        self.out.extend_from_slice(&[MARK, BININT1, 3]);
+        self.text(order, "str")?;
+        self.out.extend_from_slice(&[NONE, NONE, NONE]);
+        // Item size and alignment: given for flexible types only.
+        let (size, align) = match element {
+            ElementType::Bytes(width) => (i64::try_from(width).unwrap_or(i64::MAX), 1),
+            _ => (-1, -1),
+        };
+        self.int(size);
+        self.int(align);
+        self.int(0);
+        self.out.extend_from_slice(&[TUPLE, BUILD]);
+        Ok(())
+    }
+}
+
+/// Bytes of data `data` holds.
+fn data_len(data: &ArrayData) -> usize {
+    let item = ElementType::of(data).item_size();
+    match data {
+        ArrayData::Bytes { data, .. } => data.len(),
+        ArrayData::F32(v) => v.len() * item,
+        ArrayData::F64(v) => v.len() * item,
+        ArrayData::I8(v) => v.len() * item,
+        ArrayData::I16(v) => v.len() * item,
+        ArrayData::I32(v) => v.len() * item,
+        ArrayData::I64(v) => v.len() * item,
+        ArrayData::U8(v) => v.len() * item,
+        ArrayData::U16(v) => v.len() * item,
+        ArrayData::U32(v) => v.len() * item,
+        ArrayData::U64(v) => v.len() * item,
+        ArrayData::Bool(v) => v.len() * item,
+    }
+}
+
+/// The data as numpy's `tobytes()` of a little-endian, C-ordered array.
+fn le_data(data: &ArrayData) -> Cow<'_, [u8]> {
+    fn flat<T, const N: usize>(v: &[T], f: fn(&T) -> [u8; N]) -> Cow<'static, [u8]> {
+        Cow::Owned(v.iter().flat_map(f).collect())
+    }
+    match data {
+        ArrayData::U8(v) => Cow::Borrowed(v),
+        ArrayData::Bytes { data, .. } => Cow::Borrowed(data),
+        ArrayData::I8(v) => Cow::Owned(v.iter().map(|&x| x as u8).collect()),
+        ArrayData::Bool(v) => Cow::Owned(v.iter().map(|&b| u8::from(b)).collect()),
+        ArrayData::F32(v) => flat(v, |x| x.to_le_bytes()),
+        ArrayData::F64(v) => flat(v, |x| x.to_le_bytes()),
+        ArrayData::I16(v) => flat(v, |x| x.to_le_bytes()),
+        ArrayData::I32(v) => flat(v, |x| x.to_le_bytes()),
+        ArrayData::I64(v) => flat(v, |x| x.to_le_bytes()),
+        ArrayData::U16(v) => flat(v, |x| x.to_le_bytes()),
+        ArrayData::U32(v) => flat(v, |x| x.to_le_bytes()),
+        ArrayData::U64(v) => flat(v, |x| x.to_le_bytes()),
+    }
 }
 
 #[cfg(test)]
@@ -2700,5 +3355,770 @@ open(f"{out}/count", "w").write(str(n))
                 .starts_with(&format!("{}: ", missing.display())),
             "{err}"
         );
+    }
+
+    // --- the writer -------------------------------------------------------
+
+    fn arr(shape: &[usize], data: ArrayData) -> Value {
+        Value::Array(Array {
+            shape: shape.to_vec(),
+            data,
+        })
+    }
+
+    /// Equal, comparing floats (and float array elements) by bits, so that
+    /// NaNs compare.
+    fn same(a: &Value, b: &Value) -> bool {
+        let all = |x: &[Value], y: &[Value]| {
+            x.len() == y.len() && x.iter().zip(y).all(|(x, y)| same(x, y))
+        };
+        match (a, b) {
+            (Value::Float(x), Value::Float(y)) => x.to_bits() == y.to_bits(),
+            (Value::Array(x), Value::Array(y)) => {
+                x.shape == y.shape
+                    && x.dtype_name() == y.dtype_name()
+                    && le_bytes(&x.data) == le_bytes(&y.data)
+            }
+            (Value::List(x), Value::List(y))
+            | (Value::Tuple(x), Value::Tuple(y))
+            | (Value::Set(x), Value::Set(y)) => all(x, y),
+            (Value::Dict(x), Value::Dict(y)) => {
+                x.len() == y.len()
+                    && x.iter()
+                        .zip(y)
+                        .all(|((k, v), (l, w))| same(k, l) && same(v, w))
+            }
+            _ => a == b,
+        }
+    }
+
+    /// Every kind of value, every dtype, 0-d to 3-d arrays, odd floats and
+    /// ints, text and bytes of every latin-1 value, batches past 1000, and
+    /// more than 256 memo entries.
+    fn every_kind() -> Value {
+        let nan_payload = f64::from_bits(0x7ff8_0000_dead_beef);
+        let mut f32s: Vec<f32> = (0..24).map(|i| i as f32 * 0.37 - 4.0).collect();
+        f32s[..5].copy_from_slice(&[f32::NAN, -f32::NAN, f32::INFINITY, -0.0, f32::from_bits(1)]);
+        let all_bytes: Vec<u8> = (0..=255).collect();
+        let chars: Vec<Value> = (0..=255u8)
+            .chain(0..=255)
+            .map(|c| Value::Str(char::from(c).to_string()))
+            .collect();
+        let ints = [
+            0,
+            1,
+            255,
+            256,
+            65535,
+            65536,
+            -1,
+            -256,
+            i32::MAX.into(),
+            i32::MIN.into(),
+            1 << 31,
+            -(1 << 31) - 1,
+            1 << 40,
+            -(1 << 39),
+            -(1 << 40),
+            i64::MAX,
+            i64::MIN,
+        ];
+        Value::Dict(vec![
+            (s("f32_3d"), arr(&[2, 3, 4], ArrayData::F32(f32s))),
+            (
+                s("f64"),
+                arr(
+                    &[6],
+                    ArrayData::F64(vec![
+                        nan_payload,
+                        f64::NEG_INFINITY,
+                        -0.0,
+                        1e-310,
+                        f64::MAX,
+                        0.1,
+                    ]),
+                ),
+            ),
+            (s("i8"), arr(&[4], ArrayData::I8(vec![-128, -1, 0, 127]))),
+            (
+                s("i16"),
+                arr(&[2, 2], ArrayData::I16(vec![i16::MIN, -1, 1, i16::MAX])),
+            ),
+            (
+                s("i32"),
+                arr(&[3], ArrayData::I32(vec![i32::MIN, 0, i32::MAX])),
+            ),
+            (s("i64_0d"), arr(&[], ArrayData::I64(vec![i64::MIN]))),
+            (s("u8_all"), arr(&[256], ArrayData::U8(all_bytes.clone()))),
+            (s("u8_one"), arr(&[1], ArrayData::U8(b"b".to_vec()))),
+            (s("u16"), arr(&[1, 2], ArrayData::U16(vec![0, u16::MAX]))),
+            (s("u32"), arr(&[2], ArrayData::U32(vec![7, u32::MAX]))),
+            (s("u64"), arr(&[2, 1], ArrayData::U64(vec![0, u64::MAX]))),
+            (
+                s("bool"),
+                arr(&[2, 2], ArrayData::Bool(vec![true, false, false, true])),
+            ),
+            (
+                s("s4"),
+                arr(
+                    &[3],
+                    ArrayData::Bytes {
+                        width: 4,
+                        data: b"seth\0\0\0\0ab\xff\0".to_vec(),
+                    },
+                ),
+            ),
+            (
+                s("s4_0d"),
+                arr(
+                    &[],
+                    ArrayData::Bytes {
+                        width: 4,
+                        data: b"abcd".to_vec(),
+                    },
+                ),
+            ),
+            (s("f32_0d"), arr(&[], ArrayData::F32(vec![2.5]))),
+            (s("f32_empty"), arr(&[0, 3], ArrayData::F32(vec![]))),
+            (
+                s("f64_4d"),
+                arr(&[1, 2, 1, 2], ArrayData::F64(vec![1.0, 2.0, 3.0, 4.0])),
+            ),
+            (
+                s("nested"),
+                Value::List(vec![
+                    Value::Tuple(vec![
+                        Value::Int(1),
+                        Value::List(vec![Value::Dict(vec![(s("k"), Value::Tuple(vec![]))])]),
+                    ]),
+                    Value::Tuple(vec![
+                        Value::None,
+                        Value::Bool(true),
+                        Value::Bool(false),
+                        s("four"),
+                    ]),
+                    Value::Tuple(vec![Value::Int(9)]),
+                    Value::Tuple(vec![Value::Int(1), Value::Int(2), Value::Int(3)]),
+                    Value::Dict(vec![]),
+                    Value::List(vec![]),
+                    Value::List(vec![s("single")]),
+                ]),
+            ),
+            (s("text"), s("héllo wörld € 😀 \n\0 ÿ")),
+            (s("empty_text"), s("")),
+            (s("all_bytes"), Value::Bytes(all_bytes)),
+            (s("empty_bytes"), Value::Bytes(vec![])),
+            (s("high_byte"), Value::Bytes(vec![0x80])),
+            (
+                s("ints"),
+                Value::List(ints.iter().map(|&i| Value::Int(i)).collect()),
+            ),
+            (
+                s("floats"),
+                Value::List(
+                    [
+                        nan_payload,
+                        -f64::NAN,
+                        f64::INFINITY,
+                        f64::NEG_INFINITY,
+                        -0.0,
+                        1e-310,
+                        0.1,
+                    ]
+                    .map(Value::Float)
+                    .to_vec(),
+                ),
+            ),
+            (s("chars"), Value::List(chars)),
+            (
+                s("long_list"),
+                Value::List((0..1001).map(Value::Int).collect()),
+            ),
+            (
+                s("long_dict"),
+                Value::Dict(
+                    (0..2001)
+                        .map(|i| (s(&format!("key{i}")), Value::Int(-i)))
+                        .collect(),
+                ),
+            ),
+            (Value::Int(7), s("int key")),
+            (Value::Float(1.5), s("float key")),
+            (Value::None, s("None key")),
+            (Value::Bytes(b"bk".to_vec()), s("bytes key")),
+            (
+                Value::Tuple(vec![Value::Int(1), s("tuple key")]),
+                Value::Set(vec![Value::Int(3)]),
+            ),
+            (s("empty_set"), Value::Set(vec![])),
+        ])
+    }
+
+    /// A SHOW-like file (T frames) with invented values.
+    fn show_like(t: usize) -> Value {
+        let f32s = |n: usize, scale: f32| -> Vec<f32> {
+            (0..n)
+                .map(|i| ((i * 7919 % 1000) as f32 / 1000.0 - 0.5) * scale)
+                .collect()
+        };
+        Value::Dict(vec![
+            (
+                s("jaw_pose"),
+                arr(&[t, 3], ArrayData::F32(f32s(t * 3, 0.2))),
+            ),
+            (
+                s("global_orient"),
+                arr(&[t, 1, 3], ArrayData::F32(f32s(t * 3, 3.0))),
+            ),
+            (
+                s("body_pose_axis"),
+                arr(&[t, 63], ArrayData::F32(f32s(t * 63, 1.0))),
+            ),
+            (
+                s("left_hand_pose"),
+                arr(&[t, 12], ArrayData::F32(f32s(t * 12, 2.0))),
+            ),
+            (s("betas"), arr(&[1, 300], ArrayData::F32(f32s(300, 4.0)))),
+            (s("speaker_name"), s("x")),
+            (s("width"), Value::Int(1280)),
+        ])
+    }
+
+    /// The opcodes of a pickle the writer made, checking that each is a
+    /// protocol-2 opcode the writer means to use and that STOP ends it.
+    fn written_opcodes(bytes: &[u8]) -> Vec<u8> {
+        assert_eq!(bytes[..2], [PROTO, 2]);
+        let mut ops = Vec::new();
+        let mut i = 2;
+        loop {
+            let op = bytes[i];
+            i += 1;
+            ops.push(op);
+            let arg = match op {
+                BINPUT | BINGET | BININT1 => 1,
+                BININT2 => 2,
+                BININT | LONG_BINPUT | LONG_BINGET => 4,
+                BINFLOAT => 8,
+                LONG1 => 1 + usize::from(bytes[i]),
+                BINUNICODE => 4 + u32::from_le_bytes(bytes[i..i + 4].try_into().unwrap()) as usize,
+                GLOBAL => {
+                    let module = memchr::memchr(b'\n', &bytes[i..]).unwrap() + 1;
+                    module + memchr::memchr(b'\n', &bytes[i + module..]).unwrap() + 1
+                }
+                NONE | NEWTRUE | NEWFALSE | MARK | TUPLE | TUPLE1 | TUPLE2 | TUPLE3
+                | EMPTY_TUPLE | EMPTY_LIST | APPEND | APPENDS | EMPTY_DICT | SETITEM | SETITEMS
+                | REDUCE | BUILD => 0,
+                STOP => {
+                    assert_eq!(i, bytes.len(), "bytes after STOP");
+                    return ops;
+                }
+                _ => panic!(
+                    "byte {}: opcode 0x{op:02x} ({:?}) is not one the writer uses",
+                    i - 1,
+                    opcode_name(op)
+                ),
+            };
+            i += arg;
+        }
+    }
+
+    #[test]
+    fn writer_round_trips_every_kind_of_value_through_the_reader() {
+        let v = every_kind();
+        let bytes = to_bytes(&v).unwrap();
+        let back = parse(&bytes).unwrap();
+        assert!(same(&back, &v), "read back differently:\n{back:?}");
+        // Without the bits comparison the NaNs would differ.
+        assert_ne!(back, v);
+        let mut used: Vec<&str> = written_opcodes(&bytes)
+            .into_iter()
+            .map(|op| opcode_name(op).unwrap())
+            .collect();
+        used.sort_unstable();
+        used.dedup();
+        assert_eq!(
+            used,
+            [
+                "APPEND",
+                "APPENDS",
+                "BINFLOAT",
+                "BINGET",
+                "BININT",
+                "BININT1",
+                "BININT2",
+                "BINPUT",
+                "BINUNICODE",
+                "BUILD",
+                "EMPTY_DICT",
+                "EMPTY_LIST",
+                "EMPTY_TUPLE",
+                "GLOBAL",
+                "LONG1",
+                "LONG_BINGET",
+                "LONG_BINPUT",
+                "MARK",
+                "NEWFALSE",
+                "NEWTRUE",
+                "NONE",
+                "REDUCE",
+                "SETITEM",
+                "SETITEMS",
+                "STOP",
+                "TUPLE",
+                "TUPLE1",
+                "TUPLE2",
+                "TUPLE3",
+            ]
+        );
+        // A value nested as deep as the reader allows round-trips too.
+        let mut deep = Value::Int(1);
+        for _ in 0..MAX_DEPTH {
+            deep = Value::List(vec![deep]);
+        }
+        assert_eq!(parse(&to_bytes(&deep).unwrap()).unwrap(), deep);
+    }
+
+    /// The exact bytes of two small arrays: numpy's protocol-2 form, with
+    /// the globals, `'latin1'`, the dtype and the singletons (`'a'`, `'b'`,
+    /// `'<'`, `b'b'`) memoized in order of first use.
+    #[test]
+    fn writer_writes_arrays_exactly_as_numpy_does() {
+        let v = Value::Dict(vec![
+            (s("a"), arr(&[2], ArrayData::F32(vec![1.0, -2.0]))),
+            (s("b"), arr(&[], ArrayData::F32(vec![0.5]))),
+        ]);
+        let latin1_text = |data: &[u8]| data.iter().map(|&b| char::from(b)).collect::<String>();
+        let data_a: Vec<u8> = [1.0f32, -2.0]
+            .iter()
+            .flat_map(|x| x.to_le_bytes())
+            .collect();
+        let mut p = Pk::proto(2);
+        p.op(EMPTY_DICT).op(MARK).uni("a").put(0);
+        p.global("numpy.core.multiarray", "_reconstruct").put(1);
+        p.global("numpy", "ndarray").put(2).int(0).op(TUPLE1);
+        p.global("_codecs", "encode").put(3).uni("b").put(4);
+        p.uni("latin1").put(5).op(TUPLE2).op(REDUCE).put(6);
+        p.op(TUPLE3).op(REDUCE).op(MARK).int(1).int(2).op(TUPLE1);
+        p.global("numpy", "dtype").put(7).uni("f4");
+        p.op(NEWFALSE).op(NEWTRUE).op(TUPLE3).op(REDUCE).put(8);
+        p.op(MARK).int(3).uni("<").put(9).op(NONE).op(NONE).op(NONE);
+        p.int(-1).int(-1).int(0).op(TUPLE).op(BUILD);
+        p.op(NEWFALSE).get(3).uni(&latin1_text(&data_a)).get(5);
+        p.op(TUPLE2).op(REDUCE).op(TUPLE).op(BUILD);
+        p.get(4); // the key 'b' is the 'b' of b'b'
+        p.get(1)
+            .get(2)
+            .int(0)
+            .op(TUPLE1)
+            .get(6)
+            .op(TUPLE3)
+            .op(REDUCE);
+        p.op(MARK).int(1).op(EMPTY_TUPLE).get(8).op(NEWFALSE);
+        p.get(3).uni(&latin1_text(&0.5f32.to_le_bytes())).get(5);
+        p.op(TUPLE2).op(REDUCE).op(TUPLE).op(BUILD);
+        p.op(SETITEMS);
+        assert_eq!(to_bytes(&v).unwrap(), p.stop());
+
+        // Scalars and containers as CPython writes them at protocol 2.
+        let v = Value::List(vec![
+            Value::Int(300),
+            Value::Int(-2),
+            Value::Int(1 << 32),
+            Value::Float(1.5),
+            s("é€"),
+            Value::Bytes(vec![0, 0xff]),
+            Value::Bytes(vec![]),
+            Value::Tuple(vec![Value::None; 4]),
+            Value::Set(vec![Value::Bool(true)]),
+            Value::Dict(vec![(Value::Int(1), Value::Bool(false))]),
+        ]);
+        let mut p = Pk::proto(2);
+        p.op(EMPTY_LIST).op(MARK);
+        p.op(BININT2).raw(&300u16.to_le_bytes());
+        p.op(BININT).raw(&(-2i32).to_le_bytes());
+        p.op(LONG1).raw(&[5, 0, 0, 0, 0, 1]);
+        p.op(BINFLOAT).raw(&1.5f64.to_be_bytes());
+        p.uni("é€");
+        p.global("_codecs", "encode").put(0).uni("\u{0}\u{ff}");
+        p.uni("latin1").put(1).op(TUPLE2).op(REDUCE);
+        p.global("__builtin__", "bytes")
+            .put(2)
+            .op(EMPTY_TUPLE)
+            .op(REDUCE)
+            .put(3);
+        p.op(MARK).op(NONE).op(NONE).op(NONE).op(NONE).op(TUPLE);
+        p.global("__builtin__", "set")
+            .put(4)
+            .op(EMPTY_LIST)
+            .op(NEWTRUE)
+            .op(APPEND);
+        p.op(TUPLE1).op(REDUCE);
+        p.op(EMPTY_DICT).int(1).op(NEWFALSE).op(SETITEM);
+        p.op(APPENDS);
+        assert_eq!(to_bytes(&v).unwrap(), p.stop());
+    }
+
+    #[test]
+    fn writer_errors_say_what_and_where() {
+        let message = |v: &Value| to_bytes(v).unwrap_err().to_string();
+        let torch = Value::Opaque {
+            module: "torch._utils".into(),
+            name: "_rebuild_tensor_v2".into(),
+        };
+        let show = Value::Dict(vec![
+            (s("width"), Value::Int(1280)),
+            (
+                s("losses_to_log"),
+                Value::Dict(vec![(s("loss_kpts_hand"), torch.clone())]),
+            ),
+        ]);
+        assert_eq!(
+            message(&show),
+            "cannot pickle value[\"losses_to_log\"][\"loss_kpts_hand\"]: opaque object \
+             torch._utils._rebuild_tensor_v2 stands for Python code, not data"
+        );
+        assert_eq!(
+            message(&torch),
+            "cannot pickle value: opaque object torch._utils._rebuild_tensor_v2 stands for \
+             Python code, not data"
+        );
+        let err = to_bytes(&torch).unwrap_err();
+        assert!(matches!(
+            err,
+            PickleWriteError::Value {
+                file: None,
+                kind: PickleWriteErrorKind::Opaque { .. },
+                ..
+            }
+        ));
+        let cases = [
+            (
+                Value::List(vec![Value::None, Value::Tuple(vec![torch.clone()])]),
+                "value[1][0]: opaque object torch._utils._rebuild_tensor_v2 stands for Python \
+                 code, not data",
+            ),
+            (
+                Value::Dict(vec![(Value::Float(0.5), torch.clone())]),
+                "value[value of key 0]: opaque object torch._utils._rebuild_tensor_v2 stands \
+                 for Python code, not data",
+            ),
+            (
+                Value::Dict(vec![
+                    (Value::Int(1), Value::None),
+                    (Value::List(vec![]), Value::None),
+                ]),
+                "value[key 1]: a list cannot be a dict key or set item: Python cannot hash it",
+            ),
+            (
+                Value::Dict(vec![(
+                    Value::Tuple(vec![Value::Int(1), arr(&[], ArrayData::U8(vec![1]))]),
+                    Value::None,
+                )]),
+                "value[key 0][1]: a numpy array cannot be a dict key or set item: Python \
+                 cannot hash it",
+            ),
+            (
+                Value::List(vec![Value::Set(vec![Value::Int(1), Value::Set(vec![])])]),
+                "value[0][item 1]: a set cannot be a dict key or set item: Python cannot hash it",
+            ),
+            (
+                Value::Dict(vec![(s("pose"), arr(&[2, 3], ArrayData::F64(vec![0.0; 5])))]),
+                "value[\"pose\"]: array of shape [2, 3] and dtype <f8 needs 48 data bytes, holds 40",
+            ),
+            (
+                arr(
+                    &[2],
+                    ArrayData::Bytes {
+                        width: 0,
+                        data: vec![],
+                    },
+                ),
+                "value: zero-width byte strings (|S0) are not a numpy array dtype",
+            ),
+            (
+                arr(&[1 << 62, 0], ArrayData::F32(vec![])),
+                "value: array shape [4611686018427387904, 0] is too large for numpy",
+            ),
+        ];
+        for (v, expected) in cases {
+            assert_eq!(message(&v), format!("cannot pickle {expected}"));
+        }
+        let mut deep = Value::Int(1);
+        for _ in 0..=MAX_DEPTH {
+            deep = Value::List(vec![deep]);
+        }
+        let err = to_bytes(&deep).unwrap_err();
+        assert!(
+            matches!(
+                &err,
+                PickleWriteError::Value {
+                    kind: PickleWriteErrorKind::TooDeep(MAX_DEPTH),
+                    at,
+                    ..
+                } if at == &format!("value{}", "[0]".repeat(MAX_DEPTH))
+            ),
+            "{err}"
+        );
+    }
+
+    #[test]
+    fn write_replaces_the_file_whole_or_not_at_all() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("take.pkl");
+        std::fs::write(&path, b"old").unwrap();
+        let v = show_like(4);
+        write(&path, &v).unwrap();
+        assert_eq!(load(&path).unwrap(), v);
+        let bad = Value::Dict(vec![(
+            s("x"),
+            Value::Opaque {
+                module: "m".into(),
+                name: "f".into(),
+            },
+        )]);
+        let err = write(&path, &bad).unwrap_err();
+        assert_eq!(
+            err.to_string(),
+            format!(
+                "{}: cannot pickle value[\"x\"]: opaque object m.f stands for Python code, not data",
+                path.display()
+            )
+        );
+        let err = write(&dir.path().join("missing/take.pkl"), &v).unwrap_err();
+        assert!(matches!(err, PickleWriteError::Io { .. }), "{err}");
+        // The file is untouched by the failed write, and no partial file
+        // is left beside it.
+        assert_eq!(load(&path).unwrap(), v);
+        let names: Vec<_> = std::fs::read_dir(dir.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect();
+        assert_eq!(names, ["take.pkl"]);
+    }
+
+    /// Runs a Python script on `args` with warnings (numpy's deprecations
+    /// among them) as errors; its stdout, or a panic with its stderr.
+    fn run_python(script: &str, args: &[&Path]) -> String {
+        let out = Command::new("python3")
+            .args(["-W", "error", "-W", "ignore::ResourceWarning", "-c", script])
+            .args(args)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "python failed:\n{}{}",
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr)
+        );
+        String::from_utf8(out.stdout).unwrap()
+    }
+
+    fn hex(bytes: &[u8]) -> String {
+        bytes.iter().map(|b| format!("{b:02x}")).collect()
+    }
+
+    /// CPython with numpy loads a SHOW-like file we wrote into the dicts,
+    /// arrays (dtype, shape, bytes), str and int we meant; `pickletools`
+    /// disassembles it and finds only protocol-2 opcodes. Warnings are
+    /// errors, so numpy 2 reading `numpy.core` must not warn.
+    #[test]
+    fn cpython_reads_a_show_like_file() {
+        const TEST: &str = "cpython_reads_a_show_like_file";
+        if !python_has(TEST, "numpy, pickletools") {
+            return;
+        }
+        const SCRIPT: &str = r#"
+import io, json, pickle, pickletools, sys
+import numpy as np
+data = open(sys.argv[1], "rb").read()
+pickletools.dis(data, out=io.StringIO())
+print(json.dumps({"proto": max(op.proto for op, _, _ in pickletools.genops(data))}))
+with open(sys.argv[1], "rb") as f:
+    d = pickle.load(f)
+assert type(d) is dict, type(d)
+print(json.dumps({"keys": list(d)}))
+for k, v in d.items():
+    if isinstance(v, np.ndarray):
+        assert type(v) is np.ndarray and v.flags.c_contiguous
+        print(json.dumps({"key": k, "dtype": v.dtype.str, "shape": list(v.shape), "hex": v.tobytes().hex()}))
+    else:
+        print(json.dumps({"key": k, "type": type(v).__name__, "value": v}))
+"#;
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("show_like.pkl");
+        let t = 9;
+        let v = show_like(t);
+        write(&path, &v).unwrap();
+        let out = run_python(SCRIPT, &[&path]);
+        let lines: Vec<serde_json::Value> = out
+            .lines()
+            .map(|l| serde_json::from_str(l).unwrap())
+            .collect();
+        assert_eq!(lines[0]["proto"], 2, "{out}");
+        let keys: Vec<&str> = v
+            .as_dict()
+            .unwrap()
+            .iter()
+            .map(|(k, _)| k.as_str().unwrap())
+            .collect();
+        assert_eq!(lines[1]["keys"], serde_json::json!(keys));
+        for ((key, value), line) in v.as_dict().unwrap().iter().zip(&lines[2..]) {
+            assert_eq!(line["key"], key.as_str().unwrap());
+            match value {
+                Value::Array(a) => {
+                    assert_eq!(line["dtype"], "<f4", "{line}");
+                    assert_eq!(line["shape"], serde_json::json!(a.shape), "{line}");
+                    assert_eq!(
+                        line["hex"],
+                        hex(&le_bytes(&a.data)),
+                        "{key:?}: data differs"
+                    );
+                }
+                Value::Str(text) => {
+                    assert_eq!(
+                        (&line["type"], &line["value"]),
+                        (&"str".into(), &text.as_str().into())
+                    )
+                }
+                Value::Int(i) => {
+                    assert_eq!(
+                        (&line["type"], &line["value"]),
+                        (&"int".into(), &(*i).into())
+                    )
+                }
+                other => panic!("unexpected {other:?}"),
+            }
+        }
+        assert_eq!(lines.len(), 2 + keys.len());
+        let shapes: Vec<&serde_json::Value> = lines[2..7].iter().map(|l| &l["shape"]).collect();
+        assert_eq!(
+            shapes,
+            [
+                &serde_json::json!([t, 3]),
+                &serde_json::json!([t, 1, 3]),
+                &serde_json::json!([t, 63]),
+                &serde_json::json!([t, 12]),
+                &serde_json::json!([1, 300]),
+            ]
+        );
+    }
+
+    /// CPython loads what we wrote and dumps it again, each array rebuilt
+    /// afresh with a canonical dtype (numpy echoes some dtype state it
+    /// read): at protocol 2 its bytes equal ours once
+    /// `pickletools.optimize` has dropped unused memo entries on both
+    /// (numpy 2's `numpy._core` module name put back to `numpy.core`); at
+    /// protocols 2, 4 and 5 the reader reads its dumps
+    /// back as the value we started from. Also checks 0-d arrays come back
+    /// as 0-d ndarrays and byte strings as `bytes`.
+    #[test]
+    fn cpython_dumps_what_it_reads_from_us_as_we_wrote_it() {
+        const TEST: &str = "cpython_dumps_what_it_reads_from_us_as_we_wrote_it";
+        if !python_has(TEST, "numpy, pickletools") {
+            return;
+        }
+        const SCRIPT: &str = r#"
+import pickle, pickletools, sys
+import numpy as np
+out = sys.argv[1]
+for name in sys.argv[2:]:
+    ours = open(f"{out}/{name}.pkl", "rb").read()
+    v = pickle.loads(ours)
+    if name == "every_kind":
+        assert type(v["i64_0d"]) is np.ndarray and v["i64_0d"].shape == (), repr(v["i64_0d"])
+        assert v["s4"].dtype.str == "|S4" and v["u8_one"].tobytes() == b"b"
+        assert type(v["all_bytes"]) is bytes and v["all_bytes"] == bytes(range(256))
+        assert type(v["empty_bytes"]) is bytes and v["empty_bytes"] == b""
+        assert v[(1, "tuple key")] == {3} and v["empty_set"] == set()
+        assert v["text"] == "héllo wörld € 😀 \n\0 ÿ"
+        assert v["ints"][-2:] == [2**63 - 1, -2**63]
+    # Fresh arrays of canonical dtypes (one per type string, as ours
+    # share one), so that numpy writes its own state, not what it read.
+    dtypes = {}
+    def fresh(x):
+        if isinstance(x, np.ndarray):
+            y = np.empty(x.shape, dtype=dtypes.setdefault(x.dtype.str, np.dtype(x.dtype.str)))
+            y[...] = x
+            return y
+        if isinstance(x, dict):
+            return {k: fresh(y) for k, y in x.items()}
+        if isinstance(x, (list, tuple)):
+            return type(x)(fresh(y) for y in x)
+        return x
+    theirs = pickle.dumps(fresh(v), protocol=2).replace(b"cnumpy._core.multiarray\n", b"cnumpy.core.multiarray\n")
+    a, b = pickletools.optimize(ours), pickletools.optimize(theirs)
+    if a != b:
+        at = next((i for i, (x, y) in enumerate(zip(a, b)) if x != y), min(len(a), len(b)))
+        sys.exit(f"{name}: CPython's optimized dump differs from ours at byte {at} of {len(a)}/{len(b)}: ours {a[max(0, at - 40):at + 40]!r} theirs {b[max(0, at - 40):at + 40]!r}")
+    for proto in (2, 4, 5):
+        open(f"{out}/{name}.{proto}.pkl", "wb").write(pickle.dumps(v, protocol=proto))
+    print(f"{name}: {len(ours)} bytes, CPython's dump equal after optimize ({len(a)} bytes)")
+"#;
+        let dir = tempfile::tempdir().unwrap();
+        let values = [("every_kind", every_kind()), ("show_like", show_like(30))];
+        for (name, v) in &values {
+            write(&dir.path().join(format!("{name}.pkl")), v).unwrap();
+        }
+        let names: Vec<&Path> = values.iter().map(|(n, _)| Path::new(*n)).collect();
+        let args: Vec<&Path> = std::iter::once(dir.path()).chain(names).collect();
+        eprint!("{}", run_python(SCRIPT, &args));
+        for (name, v) in &values {
+            for proto in [2, 4, 5] {
+                let back = load(&dir.path().join(format!("{name}.{proto}.pkl"))).unwrap();
+                assert!(
+                    same(&back, v),
+                    "{name} at protocol {proto} read back differently"
+                );
+            }
+        }
+    }
+
+    /// The real SHOW file, less its torch losses, written again: our reader
+    /// and numpy both find the same values as in the original.
+    #[test]
+    fn show_sample_rewritten_reads_back_the_same() {
+        const TEST: &str = "show_sample_rewritten_reads_back_the_same";
+        let Some(pkl) = shared_sample(TEST, SHOW_SAMPLE) else {
+            return;
+        };
+        let Value::Dict(pairs) = load(&pkl).unwrap() else {
+            panic!("the SHOW sample is not a dict");
+        };
+        let data = Value::Dict(
+            pairs
+                .into_iter()
+                .filter(|(k, _)| k.as_str() != Some("losses_to_log"))
+                .collect(),
+        );
+        let dir = tempfile::tempdir().unwrap();
+        let ours = dir.path().join("rewritten.pkl");
+        write(&ours, &data).unwrap();
+        assert!(same(&load(&ours).unwrap(), &data));
+        if !python_has(TEST, "numpy") {
+            return;
+        }
+        const SCRIPT: &str = r#"
+import pickle, sys
+import numpy as np
+class NoTorch(pickle.Unpickler):
+    """Reads the original's torch losses as None, without torch."""
+    def find_class(self, module, name):
+        if module.split(".")[0] == "torch":
+            return lambda *args: None
+        return super().find_class(module, name)
+orig = NoTorch(open(sys.argv[1], "rb")).load()
+ours = pickle.load(open(sys.argv[2], "rb"))
+del orig["losses_to_log"]
+assert list(orig) == list(ours), (list(orig), list(ours))
+for k, a in orig.items():
+    b = ours[k]
+    assert type(a) is type(b), k
+    if isinstance(a, np.ndarray):
+        assert a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes(), k
+    else:
+        assert a == b, k
+print(f"numpy finds all {len(orig)} values equal")
+"#;
+        eprintln!("{}", run_python(SCRIPT, &[&pkl, &ours]));
     }
 }
