@@ -287,7 +287,7 @@ impl PoseParts {
 }
 
 /// The rotation matrix of an axis-angle vector (radians): Rodrigues'
-/// formula R = I + (sin θ / θ) K + ((1 − cos θ) / θ²) K², K = [r]×.
+/// formula R = I + (sin θ / θ) K + ((1 − cos θ) / θ²) K², K = \[r\]×.
 ///
 /// Near θ = 0 both coefficients come from their Taylor series, so tiny and
 /// zero vectors are exact (smplx instead adds 1e-8 to each component before
