@@ -758,7 +758,7 @@ pub fn write_wav(
         path: path.to_path_buf(),
         source,
     };
-    let mut temp = temp_beside(path).map_err(io_error)?;
+    let mut temp = crate::atomic::temp_beside(path).map_err(io_error)?;
     {
         let mut out = BufWriter::new(temp.as_file_mut());
         out.write_all(b"RIFF").map_err(io_error)?;
@@ -826,16 +826,6 @@ fn write_chunk(out: &mut impl Write, id: &[u8; 4], body: &[u8]) -> io::Result<()
         out.write_all(&[0])?;
     }
     Ok(())
-}
-
-fn temp_beside(path: &Path) -> io::Result<tempfile::NamedTempFile> {
-    let dir = match path.parent() {
-        Some(dir) if !dir.as_os_str().is_empty() => dir,
-        _ => Path::new("."),
-    };
-    tempfile::Builder::new()
-        .prefix(".wav-partial-")
-        .tempfile_in(dir)
 }
 
 #[cfg(test)]

@@ -8,6 +8,7 @@
 //! [`motion_file`] stores and [`check`] measures.
 
 pub mod array;
+pub mod atomic;
 pub mod audio;
 pub mod bvh;
 pub mod check;

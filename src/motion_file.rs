@@ -120,10 +120,6 @@ impl MotionFile {
             path: path.to_path_buf(),
             source,
         };
-        let dir = match path.parent() {
-            Some(p) if !p.as_os_str().is_empty() => p,
-            _ => Path::new("."),
-        };
         let mut metadata = HashMap::new();
         metadata.insert("gestadapt.schema".to_string(), SCHEMA_VERSION.to_string());
         metadata.insert("fps".into(), self.fps.to_string());
@@ -158,11 +154,7 @@ impl MotionFile {
             .set_max_row_group_row_count(Some(ROW_GROUP_ROWS))
             .set_created_by(format!("gestadapt {}", env!("CARGO_PKG_VERSION")))
             .build();
-        let temp = tempfile::Builder::new()
-            .prefix(".gestadapt-")
-            .suffix(".tmp")
-            .tempfile_in(dir)
-            .map_err(io)?;
+        let temp = crate::atomic::temp_beside(path).map_err(io)?;
         let mut writer =
             ArrowWriter::try_new(temp.as_file().try_clone().map_err(io)?, schema, Some(props))
                 .map_err(pq)?;

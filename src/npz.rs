@@ -696,7 +696,7 @@ pub fn write_npy_file(path: impl AsRef<Path>, array: &Array) -> Result<(), NpzEr
         path: path.to_path_buf(),
         source,
     };
-    let mut temp = temp_beside(path).map_err(io_error)?;
+    let mut temp = crate::atomic::temp_beside(path).map_err(io_error)?;
     {
         let mut writer = BufWriter::new(temp.as_file_mut());
         write_npy(&mut writer, array).map_err(|kind| NpzError::Npy {
@@ -707,16 +707,6 @@ pub fn write_npy_file(path: impl AsRef<Path>, array: &Array) -> Result<(), NpzEr
     }
     temp.persist(path).map_err(|e| io_error(e.error))?;
     Ok(())
-}
-
-fn temp_beside(path: &Path) -> io::Result<tempfile::NamedTempFile> {
-    let dir = match path.parent() {
-        Some(dir) if !dir.as_os_str().is_empty() => dir,
-        _ => Path::new("."),
-    };
-    tempfile::Builder::new()
-        .prefix(".npz-partial-")
-        .tempfile_in(dir)
 }
 
 /// Writes a `.npz` archive one array at a time. Nothing appears at the
@@ -734,7 +724,7 @@ impl NpzWriter {
     /// temporary file lives in the same directory so the rename is atomic.
     pub fn create(path: impl AsRef<Path>, compression: Compression) -> Result<NpzWriter, NpzError> {
         let path = path.as_ref().to_path_buf();
-        let temp = temp_beside(&path).map_err(|source| NpzError::Io {
+        let temp = crate::atomic::temp_beside(&path).map_err(|source| NpzError::Io {
             path: path.clone(),
             source,
         })?;

@@ -1496,14 +1496,7 @@ pub fn write(path: &Path, value: &Value) -> Result<(), PickleWriteError> {
         path: path.to_path_buf(),
         source,
     };
-    let dir = match path.parent() {
-        Some(dir) if !dir.as_os_str().is_empty() => dir,
-        _ => Path::new("."),
-    };
-    let mut temp = tempfile::Builder::new()
-        .prefix(".pickle-partial-")
-        .tempfile_in(dir)
-        .map_err(io)?;
+    let mut temp = crate::atomic::temp_beside(path).map_err(io)?;
     temp.write_all(&bytes).map_err(io)?;
     temp.as_file().sync_all().map_err(io)?;
     temp.persist(path).map_err(|e| io(e.error))?;

@@ -1,0 +1,47 @@
+//! Writing files so that a killed run never leaves a half-written one: every
+//! writer of the crate writes into a temporary file beside its target, syncs
+//! it, and renames it into place ([`tempfile::NamedTempFile::persist`]).
+
+use std::io;
+use std::path::Path;
+
+use tempfile::NamedTempFile;
+
+/// A temporary file in `path`'s directory, so that the final rename stays on
+/// one file system. Its mode is 0644, as for any output file: tempfile's
+/// own 0600 would make shards unreadable to the rest of a lab.
+pub fn temp_beside(path: &Path) -> io::Result<NamedTempFile> {
+    let dir = match path.parent() {
+        Some(dir) if !dir.as_os_str().is_empty() => dir,
+        _ => Path::new("."),
+    };
+    let mut builder = tempfile::Builder::new();
+    builder.prefix(".gestadapt-partial-");
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        builder.permissions(std::fs::Permissions::from_mode(0o644));
+    }
+    builder.tempfile_in(dir)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn persisted_files_are_world_readable_and_nothing_is_left_over() {
+        let dir = tempfile::tempdir().unwrap();
+        let target = dir.path().join("out.bin");
+        let temp = temp_beside(&target).unwrap();
+        std::fs::write(temp.path(), b"data").unwrap();
+        temp.persist(&target).unwrap();
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::PermissionsExt;
+            let mode = std::fs::metadata(&target).unwrap().permissions().mode();
+            assert_eq!(mode & 0o777, 0o644);
+        }
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
+    }
+}
