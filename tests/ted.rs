@@ -160,6 +160,24 @@ fn convert_writes_one_motion_file_per_segment() {
         12
     );
     assert!(!out.exists());
+    // check-representation measures both segments together.
+    let output = Command::new(env!("CARGO_BIN_EXE_gestadapt"))
+        .args([
+            "check-representation",
+            clip.to_str().unwrap(),
+            "--corpus",
+            "ted_expressive",
+            "--json",
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let report: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap();
+    assert_eq!(report["frames"], 33);
 }
 
 #[test]

@@ -2,7 +2,7 @@
 
 use clap::Args;
 use gestadapt::check::check_representation;
-use gestadapt::load::{load, LoadError};
+use gestadapt::load::{load_segments, LoadError};
 
 use super::{print_json, SourceArgs};
 
@@ -21,16 +21,18 @@ pub struct CheckArgs {
 
 pub fn run(args: CheckArgs) -> anyhow::Result<()> {
     let spec = args.source.spec(&args.corpus)?;
-    let take = load(&args.source.file, &spec, args.source.fps)?;
+    let takes = load_segments(&args.source.file, &spec, args.source.fps)?;
+    let take = &takes[0];
     for warning in &take.warnings {
         log::warn!("{}: {warning}", take.path.display());
     }
-    let report = check_representation(&take.recording_frames()).map_err(|(frame, source)| {
-        LoadError::Encode {
-            path: take.path.clone(),
-            frame,
-            source,
-        }
+    // Each segment is in its own recording frame; the errors are per frame,
+    // so the segments are measured together.
+    let frames: Vec<_> = takes.iter().flat_map(|t| t.recording_frames()).collect();
+    let report = check_representation(&frames).map_err(|(frame, source)| LoadError::Encode {
+        path: take.path.clone(),
+        frame,
+        source,
     })?;
     if args.json {
         let row = |name: &str, s: gestadapt::check::Summary| {
