@@ -61,7 +61,7 @@ pub enum InspectError {
     Bvh(#[from] BvhError),
     #[error(transparent)]
     Load(#[from] LoadError),
-    #[error("{}: cannot guess the corpus of a file that is not BVH; pass --corpus ({known})", path.display())]
+    #[error("{}: no built-in corpus fits this file; pass --corpus ({known})", path.display())]
     NoCorpus { path: PathBuf, known: String },
 }
 
@@ -103,45 +103,116 @@ fn guess_spec(header: &Header) -> Result<CorpusSpec, SpecError> {
     Ok(best.expect("there are built-in specs").1)
 }
 
-/// Inspects a recording. With no `spec`, a BVH file's corpus is guessed
-/// from its skeleton; other formats need the spec.
+/// Inspects a recording. With no `spec`, the corpus is guessed: a BVH
+/// file's from its skeleton, other files' from which built-in spec of their
+/// format fits what they hold.
 pub fn inspect(
     path: &Path,
     spec: Option<&CorpusSpec>,
     fps: Option<f64>,
 ) -> Result<Inspection, InspectError> {
+    let is_bvh = path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("bvh"));
     match spec {
-        Some(spec) if spec.format != Format::Bvh => inspect_by_loading(path, spec, fps),
+        Some(spec) if spec.format != Format::Bvh => inspect_other(path, spec, false, fps),
+        None if !is_bvh => inspect_other(path, &guess_other_spec(path)?, true, fps),
         _ => inspect_bvh(path, spec, fps),
     }
 }
 
-/// Every format but BVH: load it as `convert` would and describe the result.
-fn inspect_by_loading(
+/// The first built-in spec of the file's format that reads it: a TED export
+/// or an SMPL-X file with the spec's keys, and, for the pickles, the spec's
+/// hand width (SHOW ships 12 PCA values per hand, Streamer 45).
+fn guess_other_spec(path: &Path) -> Result<CorpusSpec, InspectError> {
+    let extension = path
+        .extension()
+        .map(|e| e.to_string_lossy().to_ascii_lowercase())
+        .unwrap_or_default();
+    let formats: &[Format] = match extension.as_str() {
+        "pkl" | "pickle" => &[Format::SmplxPickle],
+        "npz" => &[Format::TedExport, Format::SmplxNpz],
+        _ => &[],
+    };
+    for name in builtin_names() {
+        let spec = CorpusSpec::find(name)?;
+        if !formats.contains(&spec.format) {
+            continue;
+        }
+        let fits = match spec.format {
+            Format::TedExport => {
+                crate::npz::NpzReader::open(path).is_ok_and(|npz| npz.contains("skeletons_3d"))
+            }
+            _ => crate::load::smplx::summarise(path, &spec, None).is_ok_and(|s| {
+                let expected = spec.smplx.as_ref().and_then(|x| x.hand_values);
+                s.hand_values.is_none() || s.hand_values == expected
+            }),
+        };
+        if fits {
+            return Ok(spec);
+        }
+    }
+    Err(InspectError::NoCorpus {
+        path: path.to_path_buf(),
+        known: builtin_names().collect::<Vec<_>>().join(", "),
+    })
+}
+
+/// Every format but BVH. TED exports are loaded as `convert` would load
+/// them (to count segments); SMPL-X files are only read, so no body model is
+/// needed to inspect them.
+fn inspect_other(
     path: &Path,
     spec: &CorpusSpec,
+    corpus_guessed: bool,
     fps: Option<f64>,
 ) -> Result<Inspection, InspectError> {
-    let takes = load_segments(path, spec, fps)?;
-    let first = takes
-        .first()
-        .expect("loaders give at least one segment or an error");
-    let source_names: &[&str] = match spec.format {
-        Format::TedExport => &TED_JOINT_NAMES,
-        _ => &crate::smplx::JOINT_NAMES,
+    let (source_names, frames, frame_rate, frames_15hz, segments, warnings): (
+        &[&str],
+        _,
+        _,
+        _,
+        _,
+        _,
+    ) = match spec.format {
+        Format::TedExport => {
+            let takes = load_segments(path, spec, fps)?;
+            let first = &takes[0];
+            let frames_15hz = takes.iter().map(|t| t.frames.len() as u64).sum();
+            (
+                &TED_JOINT_NAMES,
+                first.source_frames,
+                first.frame_rate,
+                frames_15hz,
+                takes.len(),
+                first.warnings.clone(),
+            )
+        }
+        _ => {
+            let summary = crate::load::smplx::summarise(path, spec, fps)?;
+            let frames = summary.frames as u64;
+            let frames_15hz = Schedule::new(summary.frame_rate.effective).output_frames(frames);
+            (
+                &crate::smplx::JOINT_NAMES,
+                frames,
+                summary.frame_rate,
+                frames_15hz,
+                1,
+                summary.warnings,
+            )
+        }
     };
-    let frame_rate = first.frame_rate;
     Ok(Inspection {
         file: path.to_path_buf(),
         corpus: spec.name.clone(),
-        corpus_guessed: false,
+        corpus_guessed,
         format: spec.format,
         fps: frame_rate,
-        frames: first.source_frames,
+        frames,
         declared_frames: None,
-        duration_s: first.source_frames as f64 / frame_rate.effective,
-        frames_15hz: takes.iter().map(|t| t.frames.len() as u64).sum(),
-        segments: takes.len(),
+        duration_s: frames as f64 / frame_rate.effective,
+        frames_15hz,
+        segments,
         source_joints: source_names.len(),
         end_sites: None,
         channels: None,
@@ -160,7 +231,7 @@ fn inspect_by_loading(
             .filter(|n| !spec.joints.iter().any(|j| j == *n))
             .map(|n| n.to_string())
             .collect(),
-        warnings: first.warnings.clone(),
+        warnings,
     })
 }
 
@@ -169,15 +240,6 @@ fn inspect_bvh(
     spec: Option<&CorpusSpec>,
     fps: Option<f64>,
 ) -> Result<Inspection, InspectError> {
-    let is_bvh = path
-        .extension()
-        .is_some_and(|e| e.eq_ignore_ascii_case("bvh"));
-    if spec.is_none() && !is_bvh {
-        return Err(InspectError::NoCorpus {
-            path: path.to_path_buf(),
-            known: builtin_names().collect::<Vec<_>>().join(", "),
-        });
-    }
     let mut reader = BvhReader::open(path)?;
     let header = reader.header().clone();
     let (spec, corpus_guessed) = match spec {

@@ -93,6 +93,10 @@ pub struct RawSmplx {
     /// smplx's `flat_hand_mean`: true means a zero hand pose is a flat hand;
     /// false adds the model's `hands_mean` to every hand pose.
     pub flat_hand_mean: bool,
+    /// Values per hand and frame the corpus ships (SHOW 12 PCA coefficients,
+    /// Streamer 45 axis-angle values). A file that differs is read as it is,
+    /// with a warning; `inspect` also tells the corpora apart by it.
+    pub hand_values: Option<usize>,
 }
 
 /// How an SMPL-X corpus stores its pose.
@@ -113,6 +117,7 @@ pub struct SmplxSpec {
     pub transl_key: Option<String>,
     pub betas_key: String,
     pub hand_mean: crate::smplx::HandMean,
+    pub hand_values: Option<usize>,
 }
 
 /// Length unit of a corpus's positions and offsets.
@@ -319,6 +324,7 @@ fn smplx_spec(raw: RawSmplx) -> Result<SmplxSpec, String> {
         pose,
         transl_key: raw.transl_key,
         betas_key: raw.betas_key,
+        hand_values: raw.hand_values,
         hand_mean: if raw.flat_hand_mean {
             HandMean::Flat
         } else {

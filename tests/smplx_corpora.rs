@@ -266,3 +266,57 @@ fn hostile_pickles_are_errors_naming_the_file() {
         "{err}"
     );
 }
+
+#[test]
+fn inspect_tells_the_smplx_corpora_apart_without_a_model() {
+    let test = "inspect_tells_the_smplx_corpora_apart";
+    let dir = tempfile::tempdir().unwrap();
+    // BEAT2: an npz with `poses`; no --corpus and no model needed.
+    let beat2 = dir.path().join("1_wayne_0_1_1.npz");
+    let poses = f64_array(&[4, 165], vec![0.0; 4 * 165]);
+    let betas = f64_array(&[10], vec![0.0; 10]);
+    write_npz(
+        &beat2,
+        &[("poses", &poses), ("betas", &betas)],
+        Compression::Stored,
+    )
+    .unwrap();
+    let report = gestadapt::inspect::inspect(&beat2, None, None).unwrap();
+    assert_eq!(
+        (
+            report.corpus.as_str(),
+            report.corpus_guessed,
+            report.frames,
+            report.frames_15hz
+        ),
+        ("beat2", true, 4, 2)
+    );
+    if let Some(pkl) = shared(test, SHOW_SAMPLE) {
+        let report = gestadapt::inspect::inspect(&pkl, None, None).unwrap();
+        assert_eq!(
+            (report.corpus.as_str(), report.frames, report.frames_15hz),
+            ("show", 300, 150)
+        );
+    }
+    if !python_has(test, &["numpy"]) {
+        return;
+    }
+    let streamer = dir.path().join("000_010.pkl");
+    assert!(write_show_pickle(&streamer, 50, 25.0, "0.0 * t", 45));
+    let report = gestadapt::inspect::inspect(&streamer, None, None).unwrap();
+    assert_eq!(
+        (report.corpus.as_str(), report.frames, report.frames_15hz),
+        ("streamer", 50, 30)
+    );
+    // Read as SHOW on purpose, the hand width is flagged.
+    let show = CorpusSpec::find("show").unwrap();
+    let report = gestadapt::inspect::inspect(&streamer, Some(&show), None).unwrap();
+    assert!(
+        report
+            .warnings
+            .iter()
+            .any(|w| w.contains("hands have 45 values per frame, corpus `show` ships 12")),
+        "{:?}",
+        report.warnings
+    );
+}

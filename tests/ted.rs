@@ -130,6 +130,12 @@ fn a_gap_splits_the_clip_into_segments_on_the_15_hz_grid() {
         load(&path, &spec, None),
         Err(LoadError::Segmented { segments: 2, .. })
     ));
+    // inspect guesses the corpus from the export's keys.
+    let report = gestadapt::inspect::inspect(&path, None, None).unwrap();
+    assert_eq!(
+        (report.corpus.as_str(), report.segments, report.frames_15hz),
+        ("ted_expressive", 2, 33)
+    );
 }
 
 #[test]

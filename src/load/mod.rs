@@ -7,7 +7,7 @@
 //! all produce.
 
 mod bvh;
-mod smplx;
+pub mod smplx;
 mod ted;
 
 pub use bvh::{bvh_header_warnings, frame_count_warning};

@@ -129,7 +129,7 @@ fn frames(arrays: &Arrays, smplx: &SmplxSpec, model: &SmplxModel) -> Result<Vec<
         }
         PoseSource::Separate => {
             let (count, _, global) = arrays.rows("global_orient", Some(3))?;
-            let (_, _, body) = arrays.rows("body_pose_axis", Some(63))?;
+            let (_, _, body) = arrays.rows(body_key(arrays), Some(63))?;
             let optional = |key: &str| -> Result<Vec<f64>, LoadError> {
                 if arrays.arrays.contains_key(key) {
                     Ok(arrays.rows(key, Some(3))?.2)
@@ -209,6 +209,77 @@ fn frames(arrays: &Arrays, smplx: &SmplxSpec, model: &SmplxModel) -> Result<Vec<
         .collect())
 }
 
+/// SHOW and Streamer call the body pose `body_pose_axis`; smplx's own name,
+/// `body_pose`, is accepted too.
+fn body_key(arrays: &Arrays) -> &'static str {
+    if arrays.arrays.contains_key("body_pose_axis") {
+        "body_pose_axis"
+    } else {
+        "body_pose"
+    }
+}
+
+/// What a parameter file holds, read without the body model.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Summary {
+    pub frames: usize,
+    pub frame_rate: FrameRate,
+    /// Values per hand and frame (separate-array layout only).
+    pub hand_values: Option<usize>,
+    pub warnings: Vec<String>,
+}
+
+/// The frame rate: `fps`, else the file's own (BEAT2's `mocap_frame_rate`;
+/// SHOW and Streamer pickles have none), else the corpus default.
+fn frame_rate(arrays: &Arrays, spec: &CorpusSpec, fps: Option<f64>) -> FrameRate {
+    let file_fps = arrays
+        .arrays
+        .get("mocap_frame_rate")
+        .and_then(|a| a.to_f64()?.first().copied())
+        .filter(|v| v.is_finite() && *v > 0.0);
+    FrameRate::resolve(fps, file_fps, spec.default_fps)
+}
+
+fn summary_of(arrays: &Arrays, spec: &CorpusSpec, fps: Option<f64>) -> Result<Summary, LoadError> {
+    let smplx = spec
+        .smplx
+        .as_ref()
+        .expect("spec validation gives every SMPL-X format an [smplx] section");
+    let (frames, hand_values) = match &smplx.pose {
+        PoseSource::Vector { key, .. } => (arrays.rows(key, Some(3 * JOINT_COUNT))?.0, None),
+        PoseSource::Separate => {
+            let frames = arrays.rows("global_orient", Some(3))?.0;
+            (frames, Some(arrays.rows("left_hand_pose", None)?.1))
+        }
+    };
+    let frame_rate = frame_rate(arrays, spec, fps);
+    let mut warnings: Vec<String> = frame_rate.disagreement().into_iter().collect();
+    if let (Some(found), Some(expected)) = (hand_values, smplx.hand_values) {
+        if found != expected {
+            warnings.push(format!(
+                "hands have {found} values per frame, corpus `{}` ships {expected}; reading them as {}",
+                spec.name,
+                if found == HAND_POSE_DIM { "axis-angle" } else { "PCA coefficients" }
+            ));
+        }
+    }
+    Ok(Summary {
+        frames,
+        frame_rate,
+        hand_values,
+        warnings,
+    })
+}
+
+/// Describes a parameter file without the body model (for `inspect`).
+pub fn summarise(path: &Path, spec: &CorpusSpec, fps: Option<f64>) -> Result<Summary, LoadError> {
+    let arrays = Arrays {
+        path,
+        arrays: read_arrays(path, spec.format)?,
+    };
+    summary_of(&arrays, spec, fps)
+}
+
 /// Between two frames: joint rotations slerped, translations lerped.
 fn interpolate(a: &Frame, b: &Frame, w: f64) -> Frame {
     let mut pose = a.pose;
@@ -249,14 +320,8 @@ pub(super) fn load(path: &Path, spec: &CorpusSpec, fps: Option<f64>) -> Result<T
             missing,
         },
     )?;
-    // BEAT2 files say their rate (`mocap_frame_rate`); SHOW and Streamer
-    // pickles do not, and take the corpus default.
-    let file_fps = arrays
-        .arrays
-        .get("mocap_frame_rate")
-        .and_then(|a| a.to_f64()?.first().copied())
-        .filter(|v| v.is_finite() && *v > 0.0);
-    let frame_rate = FrameRate::resolve(fps, file_fps, spec.default_fps);
+    let summary = summary_of(&arrays, spec, fps)?;
+    let frame_rate = summary.frame_rate;
     let schedule = Schedule::new(frame_rate.effective);
     let frames_15hz = schedule
         .positions(source.len() as u64)
@@ -280,6 +345,6 @@ pub(super) fn load(path: &Path, spec: &CorpusSpec, fps: Option<f64>) -> Result<T
         frames: frames_15hz,
         segment: None,
         first_frame: 0,
-        warnings: frame_rate.disagreement().into_iter().collect(),
+        warnings: summary.warnings,
     })
 }
