@@ -23,4 +23,5 @@ pub mod skeleton;
 pub mod smplx;
 pub mod spec;
 pub mod split;
+pub mod synth;
 pub mod unify;

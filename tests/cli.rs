@@ -233,3 +233,58 @@ fn failed_convert_leaves_no_file() {
         .contains("bad.bvh:3: file ends inside the hierarchy"));
     assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
 }
+
+#[test]
+fn synth_writes_the_model_and_corpora_that_convert() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("syn");
+    let report = json(&gestadapt(&[
+        "synth",
+        "--out",
+        out.to_str().unwrap(),
+        "--seed",
+        "3",
+        "--minutes",
+        "1",
+        "--json",
+    ]));
+    assert!(Path::new(report["smplx_model"].as_str().unwrap()).is_file());
+    let corpora = report["corpora"].as_array().unwrap();
+    let names: Vec<&str> = corpora
+        .iter()
+        .map(|c| c["corpus"].as_str().unwrap())
+        .collect();
+    assert_eq!(names, ["beat", "trinity", "zeggs"]);
+    for corpus in corpora {
+        let take = &corpus["takes"][0];
+        let motion = take["motion"].as_str().unwrap();
+        let parquet = dir
+            .path()
+            .join(format!("{}.parquet", corpus["corpus"].as_str().unwrap()));
+        let summary = json(&gestadapt(&[
+            "convert",
+            motion,
+            "--corpus",
+            corpus["corpus"].as_str().unwrap(),
+            "--out",
+            parquet.to_str().unwrap(),
+            "--json",
+        ]));
+        let k = take["fps"].as_f64().unwrap() as u64 / 15;
+        assert_eq!(
+            summary["frames"].as_u64().unwrap(),
+            take["frames"].as_u64().unwrap().div_ceil(k)
+        );
+    }
+    // The corrupt file is named, and converting it fails with its line.
+    let corrupt = report["corrupt"][0]["path"].as_str().unwrap();
+    let output = gestadapt(&["convert", corrupt, "--corpus", "beat", "--out", "x.parquet"]);
+    assert_eq!(output.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&output.stderr).contains("values, expected 228"));
+    assert_eq!(
+        gestadapt(&["synth", "--out", out.to_str().unwrap(), "--minutes", "0"])
+            .status
+            .code(),
+        Some(2)
+    );
+}

@@ -51,7 +51,8 @@ enum Command {
     Convert(convert::ConvertArgs),
     /// Measure how well the 123-D representation keeps a recording's geometry.
     CheckRepresentation(check_representation::CheckArgs),
-    /// Write synthetic data: the synthetic SMPL-X model (to pass as --smplx-model).
+    /// Write synthetic data: the synthetic SMPL-X model (for --smplx-model)
+    /// and small BEAT, Trinity and ZEGGS corpora in their native layouts.
     Synth(synth::SynthArgs),
 }
 

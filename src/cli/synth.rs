@@ -1,12 +1,15 @@
-//! `gestadapt synth --out DIR`: the synthetic data the demo and tests stand
-//! on. Today that is the synthetic SMPL-X model (the real one is licensed and
-//! cannot ship); the synthetic corpora join it with the synthesiser issue.
+//! `gestadapt synth --out DIR [--seed S] [--minutes M]`: the synthetic data
+//! the demo and tests stand on — the synthetic SMPL-X model (the real one is
+//! licensed and cannot ship) and small BEAT, Trinity and ZEGGS corpora in
+//! their native release layouts, with audio. The SMPL-X and TED corpora join
+//! them with the rest of the synthesiser issue.
 
 use std::path::PathBuf;
 
 use anyhow::Context;
 use clap::Args;
 use gestadapt::smplx::write_synthetic_model;
+use gestadapt::synth::{synthesise_bvh_corpora, SynthConfig};
 
 use super::print_json;
 
@@ -18,9 +21,23 @@ pub struct SynthArgs {
     /// The directory to write into (created if needed).
     #[arg(long, value_name = "DIR")]
     out: PathBuf,
+    /// Seed of every random choice: the same seed gives byte-identical files.
+    #[arg(long, value_name = "S", default_value_t = SynthConfig::default().seed)]
+    seed: u64,
+    /// Minutes of motion across the BVH corpora (mirrors and the corrupt
+    /// file not counted).
+    #[arg(long, value_name = "M", default_value_t = SynthConfig::default().minutes, value_parser = positive_minutes)]
+    minutes: f64,
     /// Print what was written as JSON on stdout.
     #[arg(long)]
     json: bool,
+}
+
+fn positive_minutes(text: &str) -> Result<f64, String> {
+    match text.parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
+        _ => Err(format!("`{text}` is not a positive number of minutes")),
+    }
 }
 
 pub fn run(args: SynthArgs) -> anyhow::Result<()> {
@@ -28,11 +45,30 @@ pub fn run(args: SynthArgs) -> anyhow::Result<()> {
     let dir = model.parent().expect("the model path has a directory");
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     write_synthetic_model(&model).with_context(|| format!("writing {}", model.display()))?;
-    log::info!("wrote the synthetic SMPL-X model to {}", model.display());
+    let config = SynthConfig {
+        seed: args.seed,
+        minutes: args.minutes,
+    };
+    let report = synthesise_bvh_corpora(&args.out, &config)?;
     if args.json {
-        print_json(&serde_json::json!({ "smplx_model": model }))?;
-    } else {
-        println!("{}", model.display());
+        return print_json(&serde_json::json!({
+            "smplx_model": model,
+            "corpora": report.corpora,
+            "corrupt": report.corrupt,
+        }));
+    }
+    println!("smplx model  {}", model.display());
+    for corpus in &report.corpora {
+        let seconds: f64 = corpus.takes.iter().map(|t| t.frames as f64 / t.fps).sum();
+        println!(
+            "{:<12} {} takes, {seconds:.0} s, under {}",
+            corpus.corpus,
+            corpus.takes.len(),
+            corpus.root.display()
+        );
+    }
+    for bad in &report.corrupt {
+        println!("corrupt      {} ({})", bad.path.display(), bad.what);
     }
     Ok(())
 }
