@@ -45,10 +45,9 @@ pub const DATASET_RATE_HZ: u32 = 16_000;
 /// The frame length [`voiced_fraction`] is meant to be called with.
 pub const VOICED_FRAME_MS: u32 = 20;
 
-/// The default RMS threshold of a voiced frame. On the BEAT samples the
-/// pauses sit near -67 dBFS and speech frames between -35 and -14 dBFS
-/// (10th to 90th percentile); -40 dBFS is a common energy-VAD threshold
-/// and marks about 82% of their 20 ms frames voiced.
+/// The default RMS threshold of a voiced frame: -40 dBFS, a common
+/// energy-VAD threshold, well above the near-digital silence of recorded
+/// pauses and well below normal speech levels.
 pub const VOICED_THRESHOLD_DBFS: f32 = -40.0;
 
 const WAVE_FORMAT_PCM: u16 = 1;

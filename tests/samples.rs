@@ -86,8 +86,12 @@ fn zeggs_sample_counts_rigidity_and_reach() {
     assert_eq!(header.joints[1].rotation_order(), "ZYX");
     check_rigid_and_within_reach(&header, &frames);
     // The root's position channels replace its OFFSET: the hips stay near
-    // their 87 cm height instead of floating at twice it.
-    assert!(frames.iter().all(|w| (w[0].y - 87.0).abs() < 10.0));
+    // the OFFSET's height (read from the file) instead of floating at twice it.
+    let hip_height = header.joints[0].offset[1];
+    assert!(hip_height > 50.0);
+    assert!(frames
+        .iter()
+        .all(|w| (w[0].y - hip_height).abs() < 0.15 * hip_height));
 }
 
 #[test]

@@ -1,6 +1,6 @@
 //! Decimal number parsing for BVH data lines, the hot loop of every BVH corpus.
 //!
-//! Most BVH numbers are short decimals (`-21.009480`, `1.013487e+01`). For
+//! Most BVH numbers are short decimals (`-17.402913`, `2.718282e+01`). For
 //! those, a value m·10^e with m < 2^53 and |e| ≤ 22 is one correctly rounded
 //! multiplication or division of two exactly representable doubles (Clinger's
 //! fast path), so the result is bit-identical to `str::parse::<f64>`. Anything
@@ -124,15 +124,15 @@ mod tests {
     fn agrees_bit_for_bit_with_std_on_bvh_like_numbers() {
         let cases = [
             "0.000000",
-            "-21.009480",
-            "1.013487e+01",
-            "-3.852460e-01",
+            "-17.402913",
+            "2.718282e+01",
+            "-6.180340e-01",
             "0.0",
             "-0.0",
-            "87.035881",
+            "91.250573",
             "0.03333333333333333",
-            "7669",
-            "957.0",
+            "4211",
+            "512.0",
             "+5",
             ".5",
             "5.",

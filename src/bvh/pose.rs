@@ -6,8 +6,8 @@
 //! then the rotation channels composed in the order written,
 //! R = R_first · R_second · R_third, intrinsic, column vectors, degrees.
 //! World = parent world · local. ZEGGS shows why position channels replace
-//! rather than add: its root OFFSET and Yposition both hold the hip height
-//! (87 cm), and adding them would float the subject 87 cm up.
+//! rather than add: its root OFFSET and Yposition both hold the hip height,
+//! and adding them would float the subject a whole hip height up.
 
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 
