@@ -2,28 +2,12 @@
 //! motion file as other Parquet readers see it.
 
 use std::path::Path;
-use std::process::{Command, Output};
+use std::process::Command;
 
 use gestadapt::features::decode;
 use gestadapt::motion_file::MotionFile;
 
-use crate::common::{python_has, shared, BEAT_SAMPLE, ZEGGS_SAMPLE};
-
-fn gestadapt(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_gestadapt"))
-        .args(args)
-        .output()
-        .unwrap()
-}
-
-fn json(output: &Output) -> serde_json::Value {
-    assert!(
-        output.status.success(),
-        "stderr: {}",
-        String::from_utf8_lossy(&output.stderr)
-    );
-    serde_json::from_slice(&output.stdout).unwrap()
-}
+use crate::common::{gestadapt, json, python_has, shared, BEAT_SAMPLE, ZEGGS_SAMPLE};
 
 #[test]
 fn inspect_beat_sample_json() {

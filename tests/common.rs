@@ -2,7 +2,7 @@
 //! skipping, and the Python oracle.
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
+use std::process::{Command, Output};
 
 pub const BEAT_SAMPLE: &str = "samples/beat/2_scott_0_1_1.bvh_rot_vis_15fps.bvh";
 pub const ZEGGS_SAMPLE: &str = "samples/zeggs/067_Speech_2_x_1_0.unifiedgesture_tposed_30fps.bvh";
@@ -57,6 +57,24 @@ pub fn python_has(test: &str, modules: &[&str]) -> bool {
         );
     }
     ok
+}
+
+/// Runs the `gestadapt` binary.
+pub fn gestadapt(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_gestadapt"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+/// The JSON a successful command printed on stdout.
+pub fn json(output: &Output) -> serde_json::Value {
+    assert!(
+        output.status.success(),
+        "stderr: {}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    serde_json::from_slice(&output.stdout).unwrap()
 }
 
 /// World positions from `scripts/bvh_fk_oracle.py`: joint names, and per

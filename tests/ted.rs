@@ -11,7 +11,7 @@ use gestadapt::npz::{write_npz, Compression};
 use gestadapt::spec::CorpusSpec;
 use nalgebra::Vector3;
 
-use crate::common::{python_has, root};
+use crate::common::{gestadapt, json, python_has, root};
 
 #[test]
 fn exporter_conversion_functions_pass_their_tests() {
@@ -144,18 +144,16 @@ fn convert_writes_one_motion_file_per_segment() {
     let clip = dir.path().join("0002.npz");
     write_export(&clip, 60, 20..25);
     let out = dir.path().join("clip.parquet");
-    let status = Command::new(env!("CARGO_BIN_EXE_gestadapt"))
-        .args([
-            "convert",
-            clip.to_str().unwrap(),
-            "--corpus",
-            "ted_expressive",
-            "--out",
-            out.to_str().unwrap(),
-        ])
-        .status()
-        .unwrap();
-    assert!(status.success());
+    let clip_arg = clip.to_str().unwrap();
+    let output = gestadapt(&[
+        "convert",
+        clip_arg,
+        "--corpus",
+        "ted_expressive",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(output.status.success());
     let second = MotionFile::read(&dir.path().join("clip.seg1.parquet")).unwrap();
     assert_eq!((second.segment, second.features.len()), (Some((1, 15)), 21));
     assert_eq!(
@@ -167,22 +165,13 @@ fn convert_writes_one_motion_file_per_segment() {
     );
     assert!(!out.exists());
     // check-representation measures both segments together.
-    let output = Command::new(env!("CARGO_BIN_EXE_gestadapt"))
-        .args([
-            "check-representation",
-            clip.to_str().unwrap(),
-            "--corpus",
-            "ted_expressive",
-            "--json",
-        ])
-        .output()
-        .unwrap();
-    assert!(
-        output.status.success(),
-        "{}",
-        String::from_utf8_lossy(&output.stderr)
-    );
-    let report: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap();
+    let report = json(&gestadapt(&[
+        "check-representation",
+        clip_arg,
+        "--corpus",
+        "ted_expressive",
+        "--json",
+    ]));
     assert_eq!(report["frames"], 33);
 }
 
