@@ -272,3 +272,26 @@ fn synth_writes_the_model_and_corpora_that_convert() {
         Some(2)
     );
 }
+
+#[test]
+fn print_config_shows_the_resolved_spec() {
+    let config = json(&gestadapt(&[
+        "convert",
+        "clip.pkl",
+        "--corpus",
+        "show",
+        "--smplx-model",
+        "my/model.npz",
+        "--print-config",
+    ]));
+    assert_eq!(config["corpus"], "show");
+    assert_eq!(config["format"], "smplx_pickle");
+    assert_eq!(config["smplx_model"], "my/model.npz");
+    assert_eq!(config["fps_corpus_default"], 30.0);
+    // Camera frame: up is −y and forward −z.
+    assert_eq!(
+        config["source_to_canonical_rows"][1],
+        serde_json::json!([0.0, -1.0, 0.0])
+    );
+    assert_eq!(config["joints"]["left_wrist"], "left_wrist");
+}
