@@ -238,27 +238,51 @@ fn synth_writes_the_model_and_corpora_that_convert() {
         .iter()
         .map(|c| c["corpus"].as_str().unwrap())
         .collect();
-    assert_eq!(names, ["beat", "trinity", "zeggs"]);
+    assert_eq!(
+        names,
+        [
+            "beat",
+            "trinity",
+            "zeggs",
+            "show",
+            "streamer",
+            "beat2",
+            "ted_expressive"
+        ]
+    );
+    let model = report["smplx_model"].as_str().unwrap();
     for corpus in corpora {
+        let name = corpus["corpus"].as_str().unwrap();
         let take = &corpus["takes"][0];
-        let motion = take["motion"].as_str().unwrap();
-        let parquet = dir
-            .path()
-            .join(format!("{}.parquet", corpus["corpus"].as_str().unwrap()));
-        let summary = json(&gestadapt(&[
+        let parquet = dir.path().join(format!("{name}.parquet"));
+        let mut args = vec![
             "convert",
-            motion,
+            take["motion"].as_str().unwrap(),
             "--corpus",
-            corpus["corpus"].as_str().unwrap(),
+            name,
             "--out",
             parquet.to_str().unwrap(),
             "--json",
-        ]));
-        let k = take["fps"].as_f64().unwrap() as u64 / 15;
-        assert_eq!(
-            summary["frames"].as_u64().unwrap(),
-            take["frames"].as_u64().unwrap().div_ceil(k)
+        ];
+        if matches!(name, "show" | "streamer" | "beat2") {
+            args.extend(["--smplx-model", model]);
+        }
+        let summary = json(&gestadapt(&args));
+        // 15 Hz frames: every 1/15 s within the take (exactly ÷k at integer
+        // ratios); a TED clip's missing frames may cost one or two more.
+        let (fps, frames) = (
+            take["fps"].as_f64().unwrap(),
+            take["frames"].as_f64().unwrap(),
         );
+        let expected = ((frames - 1.0) * 15.0 / fps + 1e-9).floor() + 1.0;
+        let converted = summary["frames"].as_f64().unwrap();
+        assert!(
+            converted <= expected && converted >= expected - 6.0,
+            "{name}: {converted} vs {expected}"
+        );
+        if name != "ted_expressive" {
+            assert_eq!(converted, expected, "{name}");
+        }
     }
     // The corrupt file is named, and converting it fails with its line.
     let corrupt = report["corrupt"][0]["path"].as_str().unwrap();

@@ -52,7 +52,7 @@ enum Command {
     /// Measure how well the 123-D representation keeps a recording's geometry.
     CheckRepresentation(check_representation::CheckArgs),
     /// Write synthetic data: the synthetic SMPL-X model (for --smplx-model)
-    /// and small BEAT, Trinity and ZEGGS corpora in their native layouts.
+    /// and small corpora of all seven sources in their native layouts.
     Synth(synth::SynthArgs),
 }
 

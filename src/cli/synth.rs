@@ -1,15 +1,15 @@
 //! `gestadapt synth --out DIR [--seed S] [--minutes M]`: the synthetic data
 //! the demo and tests stand on — the synthetic SMPL-X model (the real one is
-//! licensed and cannot ship) and small BEAT, Trinity and ZEGGS corpora in
-//! their native release layouts, with audio. The SMPL-X and TED corpora join
-//! them with the rest of the synthesiser issue.
+//! licensed and cannot ship) and small BEAT, Trinity, ZEGGS, SHOW, Streamer,
+//! BEAT2 and TED-Expressive corpora in their native release layouts, with
+//! audio. The SMPL-X corpora load with `--smplx-model` set to the model.
 
 use std::path::PathBuf;
 
 use anyhow::Context;
 use clap::Args;
 use gestadapt::smplx::write_synthetic_model;
-use gestadapt::synth::{synthesise_bvh_corpora, SynthConfig};
+use gestadapt::synth::{synthesise_bvh_corpora, synthesise_smplx_corpora, SynthConfig};
 
 use super::print_json;
 
@@ -24,8 +24,8 @@ pub struct SynthArgs {
     /// Seed of every random choice: the same seed gives byte-identical files.
     #[arg(long, value_name = "S", default_value_t = SynthConfig::default().seed)]
     seed: u64,
-    /// Minutes of motion across the BVH corpora (mirrors and the corrupt
-    /// file not counted).
+    /// Minutes of motion for the BVH corpora, and as many again for the
+    /// SMPL-X and TED corpora (mirrors and the corrupt file not counted).
     #[arg(long, value_name = "M", default_value_t = SynthConfig::default().minutes, value_parser = positive_minutes)]
     minutes: f64,
     /// Print what was written as JSON on stdout.
@@ -49,7 +49,10 @@ pub fn run(args: SynthArgs) -> anyhow::Result<()> {
         seed: args.seed,
         minutes: args.minutes,
     };
-    let report = synthesise_bvh_corpora(&args.out, &config)?;
+    let mut report = synthesise_bvh_corpora(&args.out, &config)?;
+    report
+        .corpora
+        .extend(synthesise_smplx_corpora(&args.out, &config)?);
     if args.json {
         return print_json(&serde_json::json!({
             "smplx_model": model,

@@ -29,6 +29,9 @@
 
 pub mod bvh;
 pub mod gesture;
+pub mod smplx;
+
+pub use smplx::synthesise_smplx_corpora;
 
 use std::path::{Path, PathBuf};
 
