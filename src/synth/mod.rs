@@ -316,13 +316,14 @@ pub fn synthesise_bvh_corpora(out: &Path, config: &SynthConfig) -> Result<SynthR
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::load::{self, LoadError};
     use crate::skeleton::{LEFT_WRIST, RIGHT_WRIST};
     use crate::spec::CorpusSpec;
 
-    fn all_files(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
+    /// Every file under `dir` with its bytes, sorted by relative path.
+    pub(crate) fn all_files(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
         let mut out = Vec::new();
         let mut stack = vec![dir.to_path_buf()];
         while let Some(d) = stack.pop() {
@@ -341,7 +342,7 @@ mod tests {
     }
 
     /// Largest extent (metres) of a wrist's path over any axis.
-    fn wrist_range(frames: &[crate::features::Joints], joint: usize) -> f64 {
+    pub(crate) fn wrist_range(frames: &[crate::features::Joints], joint: usize) -> f64 {
         (0..3)
             .map(|axis| {
                 let values = frames.iter().map(|j| j[joint][axis]);

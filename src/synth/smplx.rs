@@ -690,36 +690,7 @@ mod tests {
     use crate::load;
     use crate::skeleton::{LEFT_WRIST as U_LEFT_WRIST, RIGHT_WRIST as U_RIGHT_WRIST};
     use crate::spec::CorpusSpec;
-    use std::path::PathBuf;
-
-    fn all_files(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
-        let mut out = Vec::new();
-        let mut stack = vec![dir.to_path_buf()];
-        while let Some(d) = stack.pop() {
-            for entry in std::fs::read_dir(&d).unwrap() {
-                let path = entry.unwrap().path();
-                if path.is_dir() {
-                    stack.push(path);
-                } else {
-                    let bytes = std::fs::read(&path).unwrap();
-                    out.push((path.strip_prefix(dir).unwrap().to_path_buf(), bytes));
-                }
-            }
-        }
-        out.sort();
-        out
-    }
-
-    fn wrist_range(frames: &[crate::features::Joints], joint: usize) -> f64 {
-        (0..3)
-            .map(|axis| {
-                let values = frames.iter().map(|j| j[joint][axis]);
-                let max = values.clone().fold(f64::MIN, f64::max);
-                let min = values.fold(f64::MAX, f64::min);
-                max - min
-            })
-            .fold(0.0, f64::max)
-    }
+    use crate::synth::tests::{all_files, wrist_range};
 
     fn spec_with_model(name: &str, model: &Path) -> CorpusSpec {
         let mut spec = CorpusSpec::find(name).unwrap();
