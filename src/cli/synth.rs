@@ -60,18 +60,18 @@ pub fn run(args: SynthArgs) -> anyhow::Result<()> {
             "corrupt": report.corrupt,
         }));
     }
-    println!("smplx model  {}", model.display());
+    println!("smplx model     {}", model.display());
     for corpus in &report.corpora {
         let seconds: f64 = corpus.takes.iter().map(|t| t.frames as f64 / t.fps).sum();
         println!(
-            "{:<12} {} takes, {seconds:.0} s, under {}",
+            "{:<15} {} takes, {seconds:.0} s, under {}",
             corpus.corpus,
             corpus.takes.len(),
             corpus.root.display()
         );
     }
     for bad in &report.corrupt {
-        println!("corrupt      {} ({})", bad.path.display(), bad.what);
+        println!("corrupt         {} ({})", bad.path.display(), bad.what);
     }
     Ok(())
 }
