@@ -62,7 +62,7 @@ struct SourceArgs {
     /// The recording (a native corpus file, e.g. a BVH take).
     file: PathBuf,
     /// Frame rate of the file, overriding its header and the corpus default.
-    #[arg(long, value_name = "F", value_parser = positive_fps)]
+    #[arg(long, value_name = "F", value_parser = positive("frame rate"))]
     fps: Option<f64>,
     /// SMPL-X model `.npz` for the SMPL-X corpora, overriding the spec's.
     #[arg(long, value_name = "PATH")]
@@ -86,10 +86,12 @@ impl SourceArgs {
     }
 }
 
-fn positive_fps(text: &str) -> Result<f64, String> {
-    match text.parse::<f64>() {
+/// A clap value parser for a positive finite number; `what` names it in
+/// the error, e.g. "frame rate".
+fn positive(what: &'static str) -> impl Fn(&str) -> Result<f64, String> + Clone {
+    move |text| match text.parse::<f64>() {
         Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
-        _ => Err(format!("`{text}` is not a positive frame rate")),
+        _ => Err(format!("`{text}` is not a positive {what}")),
     }
 }
 

@@ -26,18 +26,11 @@ pub struct SynthArgs {
     seed: u64,
     /// Minutes of motion for the BVH corpora, and as many again for the
     /// SMPL-X and TED corpora (mirrors and the corrupt file not counted).
-    #[arg(long, value_name = "M", default_value_t = SynthConfig::default().minutes, value_parser = positive_minutes)]
+    #[arg(long, value_name = "M", default_value_t = SynthConfig::default().minutes, value_parser = super::positive("number of minutes"))]
     minutes: f64,
     /// Print what was written as JSON on stdout.
     #[arg(long)]
     json: bool,
-}
-
-fn positive_minutes(text: &str) -> Result<f64, String> {
-    match text.parse::<f64>() {
-        Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
-        _ => Err(format!("`{text}` is not a positive number of minutes")),
-    }
 }
 
 pub fn run(args: SynthArgs) -> anyhow::Result<()> {
