@@ -4,6 +4,9 @@
 //! Two layers (STYLE rule 3): [`RawSpec`] mirrors the TOML and rejects unknown
 //! fields; [`CorpusSpec`] has units converted, axes turned into a matrix and
 //! every unified joint mapped. A bad spec fails here, naming its file.
+//! [`layout`] owns the release-tree sections (`[layout]`, `[official_split]`).
+
+pub mod layout;
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -15,16 +18,16 @@ use crate::skeleton::{JOINT_COUNT, JOINT_NAMES};
 
 /// The corpus specs shipped with the tool, by name.
 const BUILTIN: &[(&str, &str)] = &[
-    ("beat", include_str!("../loaders/beat.toml")),
-    ("beat2", include_str!("../loaders/beat2.toml")),
-    ("show", include_str!("../loaders/show.toml")),
-    ("streamer", include_str!("../loaders/streamer.toml")),
+    ("beat", include_str!("../../loaders/beat.toml")),
+    ("beat2", include_str!("../../loaders/beat2.toml")),
+    ("show", include_str!("../../loaders/show.toml")),
+    ("streamer", include_str!("../../loaders/streamer.toml")),
     (
         "ted_expressive",
-        include_str!("../loaders/ted_expressive.toml"),
+        include_str!("../../loaders/ted_expressive.toml"),
     ),
-    ("trinity", include_str!("../loaders/trinity.toml")),
-    ("zeggs", include_str!("../loaders/zeggs.toml")),
+    ("trinity", include_str!("../../loaders/trinity.toml")),
+    ("zeggs", include_str!("../../loaders/zeggs.toml")),
 ];
 
 /// Names of the built-in corpus specs.
@@ -196,6 +199,9 @@ pub struct RawSpec {
     pub smplx: Option<RawSmplx>,
     /// Unified joint name → the source's joint name.
     pub joints: BTreeMap<String, String>,
+    /// The release tree, for `scan`.
+    pub layout: Option<layout::RawLayout>,
+    pub official_split: Option<layout::RawOfficialSplit>,
 }
 
 /// A validated corpus spec.
@@ -213,6 +219,8 @@ pub struct CorpusSpec {
     pub joints: Vec<String>,
     /// Present exactly for the SMPL-X formats.
     pub smplx: Option<SmplxSpec>,
+    /// The release tree; a spec without one can convert but not scan.
+    pub layout: Option<layout::Layout>,
 }
 
 impl CorpusSpec {
@@ -288,6 +296,11 @@ impl CorpusSpec {
             }
             (None, false) => None,
         };
+        let layout = match (raw.layout, raw.official_split) {
+            (Some(l), official) => Some(layout::Layout::new(l, official).map_err(invalid)?),
+            (None, None) => None,
+            (None, Some(_)) => return Err(invalid("[official_split] needs a [layout]".into())),
+        };
         debug_assert_eq!(joints.len(), JOINT_COUNT);
         Ok(CorpusSpec {
             name: raw.name,
@@ -298,6 +311,7 @@ impl CorpusSpec {
             to_canonical,
             joints,
             smplx,
+            layout,
         })
     }
 }
@@ -365,19 +379,23 @@ mod tests {
                 spec.smplx.is_some(),
                 matches!(spec.format, Format::SmplxPickle | Format::SmplxNpz)
             );
+            assert!(spec.layout.is_some(), "{name}: a [layout] for scan");
         }
     }
 
     #[test]
     fn missing_joint_is_named() {
-        let text = include_str!("../loaders/beat.toml").replace("left_thumb3 = ", "# ");
+        let text = include_str!("../../loaders/beat.toml").replace("left_thumb3 = ", "# ");
         let err = CorpusSpec::from_toml(&text, "beat.toml").unwrap_err();
         assert_eq!(err.to_string(), "beat.toml: [joints] lacks left_thumb3");
     }
 
     #[test]
     fn unknown_field_is_rejected() {
-        let text = format!("framerate = 3\n{}", include_str!("../loaders/zeggs.toml"));
+        let text = format!(
+            "framerate = 3\n{}",
+            include_str!("../../loaders/zeggs.toml")
+        );
         let err = CorpusSpec::from_toml(&text, "zeggs.toml")
             .unwrap_err()
             .to_string();
