@@ -227,6 +227,62 @@ struct Fmt {
 /// ([`AudioError::FormatTag`], [`AudioError::SampleWidth`],
 /// [`AudioError::ZeroChannels`], ...), each naming `path`.
 pub fn read_wav(path: &Path) -> Result<WavFile, AudioError> {
+    let (mut reader, fmt, data_len) = open_data(path)?;
+    let io_error = |source| AudioError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let block = fmt.channels as usize * fmt.format.bytes();
+    let frames = (data_len / block as u64) as usize;
+    let mut mono = Vec::with_capacity(frames);
+    let mut buffer = vec![0u8; block * FRAMES_PER_READ];
+    let mut left = frames * block;
+    while left > 0 {
+        let bytes = &mut buffer[..left.min(block * FRAMES_PER_READ)];
+        reader.read_exact(bytes).map_err(io_error)?;
+        mix_down(bytes, fmt.channels as usize, fmt.format, &mut mono);
+        left -= bytes.len();
+    }
+    Ok(WavFile {
+        rate_hz: fmt.rate_hz,
+        channels: fmt.channels,
+        format: fmt.format,
+        frames,
+        mono,
+    })
+}
+
+/// A WAV file's header facts, read without its samples.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct WavInfo {
+    pub rate_hz: u32,
+    pub channels: u16,
+    pub format: SampleFormat,
+    /// Frames (samples per channel) in the data chunk.
+    pub frames: u64,
+}
+
+impl WavInfo {
+    pub fn duration_s(&self) -> f64 {
+        self.frames as f64 / self.rate_hz as f64
+    }
+}
+
+/// Reads a WAV file's header and chunk sizes only (what `gestadapt scan`
+/// needs), with the same checks and errors as [`read_wav`].
+pub fn wav_info(path: &Path) -> Result<WavInfo, AudioError> {
+    let (_, fmt, data_len) = open_data(path)?;
+    Ok(WavInfo {
+        rate_hz: fmt.rate_hz,
+        channels: fmt.channels,
+        format: fmt.format,
+        frames: data_len / (fmt.channels as u64 * fmt.format.bytes() as u64),
+    })
+}
+
+/// Walks the RIFF chunks up to `data`: the reader positioned at the first
+/// sample, the format, and the data length in bytes.
+fn open_data(path: &Path) -> Result<(BufReader<File>, Fmt, u64), AudioError> {
     let io_error = |source| AudioError::Io {
         path: path.to_path_buf(),
         source,
@@ -284,25 +340,7 @@ pub fn read_wav(path: &Path) -> Result<WavFile, AudioError> {
         }
         at += declared as u64 + pad;
     };
-
-    let block = fmt.channels as usize * fmt.format.bytes();
-    let frames = (data_len / block as u64) as usize;
-    let mut mono = Vec::with_capacity(frames);
-    let mut buffer = vec![0u8; block * FRAMES_PER_READ];
-    let mut left = frames * block;
-    while left > 0 {
-        let bytes = &mut buffer[..left.min(block * FRAMES_PER_READ)];
-        reader.read_exact(bytes).map_err(io_error)?;
-        mix_down(bytes, fmt.channels as usize, fmt.format, &mut mono);
-        left -= bytes.len();
-    }
-    Ok(WavFile {
-        rate_hz: fmt.rate_hz,
-        channels: fmt.channels,
-        format: fmt.format,
-        frames,
-        mono,
-    })
+    Ok((reader, fmt, data_len))
 }
 
 /// Reads into `buf` until it is full or the file ends; returns the count.
@@ -1030,6 +1068,12 @@ mod tests {
                             (wav.rate_hz, wav.channels, wav.format, wav.frames),
                             (rate_hz, channels, format, frames),
                             "{name}"
+                        );
+                        let info = wav_info(&path).unwrap();
+                        assert_eq!(
+                            (info.rate_hz, info.channels, info.format, info.frames),
+                            (rate_hz, channels, format, frames as u64),
+                            "{name}: header-only read"
                         );
 
                         let audio = load_16k(&path).unwrap();
