@@ -34,6 +34,19 @@ pub struct Member {
     pub official: Option<Side>,
 }
 
+/// One row of the split table (`schemas/split-csv.json`), which the shard
+/// build reads.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct SplitRow {
+    pub id: String,
+    pub corpus: String,
+    pub group: String,
+    pub speaker: String,
+    pub split: Side,
+    /// What the corpus's own split says, as the scan found it.
+    pub official_split: Option<crate::spec::layout::OfficialLabel>,
+}
+
 /// How to split.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SplitConfig {

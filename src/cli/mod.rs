@@ -3,7 +3,10 @@
 
 mod check_representation;
 mod convert;
+mod demo;
 mod inspect;
+mod scan;
+mod split;
 mod synth;
 
 use std::path::PathBuf;
@@ -54,6 +57,15 @@ enum Command {
     /// Write synthetic data: the synthetic SMPL-X model (for --smplx-model)
     /// and small corpora of all seven sources in their native layouts.
     Synth(synth::SynthArgs),
+    /// List a corpus's native release tree: one row per recording (ids,
+    /// speaker, paths, fps, length, audio, official split) and per stray file.
+    Scan(scan::ScanArgs),
+    /// Split scanned recordings into train and test, per corpus and by
+    /// group (a take with its mirror, a TED video), seeded or official.
+    Split(split::SplitArgs),
+    /// Run the pipeline on synthetic corpora it writes first (synth, scan,
+    /// split), reusing what an earlier run over the same directory made.
+    Demo(demo::DemoArgs),
 }
 
 /// The recording and how to read it, shared by the single-file subcommands.
@@ -153,6 +165,9 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Convert(args) => convert::run(args),
         Command::CheckRepresentation(args) => check_representation::run(args),
         Command::Synth(args) => synth::run(args),
+        Command::Scan(args) => scan::run(args),
+        Command::Split(args) => split::run(args),
+        Command::Demo(args) => demo::run(args),
     }?;
     Ok(ExitCode::SUCCESS)
 }

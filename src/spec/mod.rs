@@ -64,6 +64,17 @@ pub enum Format {
     TedExport,
 }
 
+impl Format {
+    /// The file extension of its recordings, without the dot.
+    pub fn extension(self) -> &'static str {
+        match self {
+            Format::Bvh => "bvh",
+            Format::SmplxPickle => "pkl",
+            Format::SmplxNpz | Format::TedExport => "npz",
+        }
+    }
+}
+
 /// Where a file keeps its SMPL-X pose.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "snake_case")]

@@ -11,7 +11,6 @@
 //! along ±Y); these synthetic ones use a T-pose zero pose like the others.
 
 use std::fmt::Write as _;
-use std::io::Write as _;
 use std::path::Path;
 
 use nalgebra::{Matrix3, Rotation3, Vector3};
@@ -558,15 +557,10 @@ pub fn euler_deg(m: &Matrix3<f64>, order: [usize; 3]) -> [f64; 3] {
 
 /// Writes `text` to `path` through a temporary file beside it.
 pub fn write_text_atomic(path: &Path, text: &[u8]) -> Result<(), SynthError> {
-    let io = |source| SynthError::Io {
+    crate::atomic::write(path, text).map_err(|source| SynthError::Io {
         path: path.to_path_buf(),
         source,
-    };
-    let mut temp = crate::atomic::temp_beside(path).map_err(io)?;
-    temp.write_all(text).map_err(io)?;
-    temp.as_file().sync_all().map_err(io)?;
-    temp.persist(path).map_err(|e| io(e.error))?;
-    Ok(())
+    })
 }
 
 #[cfg(test)]

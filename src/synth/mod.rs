@@ -16,6 +16,7 @@
 //! trinity/GENEA_Challenge_2020_data_release/Training_data/Audio/Recording_00N.wav    48 kHz stereo PCM16
 //! zeggs/clean/001_Neutral_0_x_1_0.{bvh,wav}             60 fps; 44.1 kHz mono PCM16 + LIST chunk
 //! zeggs/clean/001_Neutral_0_mirror_x_1_0.{bvh,wav}      left-right mirrored motion, same audio
+//! zeggs/info.csv                                        the take table (`validation` FALSE)
 //! ```
 //!
 //! Where `_mirror` sits in a ZEGGS name is not documented (§6.1); before
@@ -186,6 +187,11 @@ fn write_take(plan: &Plan, poses: &[Pose], audio_mono: &[f32]) -> Result<SynthTa
 }
 
 /// Writes the synthetic BEAT, Trinity and ZEGGS corpora under
+/// The header of ZEGGS's `info.csv`.
+const ZEGGS_INFO_COLUMNS: &str = "audio_filename,audio_start_time,audio_end_time,audio_duration,\
+audio_clap_time,anim_fbx_file,anim_start_time,anim_end_time,anim_duration,anim_clap_time,style,\
+capture_session,acting_start_time,acting_end_time,anim_bvh,validation";
+
 /// `out/{beat,trinity,zeggs}/` in their native release layouts (see the
 /// module docs) and returns what it wrote. Every file is written through a
 /// temporary file and renamed into place.
@@ -292,6 +298,16 @@ pub fn synthesise_bvh_corpora(out: &Path, config: &SynthConfig) -> Result<SynthR
     mirror.mirror_of = Some(original.motion.clone());
     zeggs.push(original);
     zeggs.push(mirror);
+    // info.csv with the release's columns (§6.1): a row per take and per
+    // mirror; the capture timecodes are not modelled and left empty.
+    let mut info = String::from(ZEGGS_INFO_COLUMNS);
+    for bvh in ["001_Neutral_0.bvh", "001_Neutral_0_mirror.bvh"] {
+        info.push_str(&format!(
+            "\n001_Neutral_0.wav,,,,,,,,,,Neutral,1,,,{bvh},FALSE"
+        ));
+    }
+    info.push('\n');
+    bvh::write_text_atomic(&zeggs_root.join("info.csv"), info.as_bytes())?;
 
     Ok(SynthReport {
         corpora: vec![
@@ -512,12 +528,15 @@ pub(crate) mod tests {
             all_files(b.path()),
             all_files(c.path()),
         );
-        assert_eq!(fa.len(), 14);
+        assert_eq!(fa.len(), 15);
         assert!(fa == fb, "same seed, same bytes");
         let names = |f: &[(PathBuf, Vec<u8>)]| f.iter().map(|(p, _)| p.clone()).collect::<Vec<_>>();
         assert_eq!(names(&fa), names(&fc));
         for ((path, x), (_, y)) in fa.iter().zip(&fc) {
-            assert!(x != y, "{} should differ between seeds", path.display());
+            // The ZEGGS take table lists names only.
+            if !path.ends_with("zeggs/info.csv") {
+                assert!(x != y, "{} should differ between seeds", path.display());
+            }
         }
     }
 

@@ -10,6 +10,7 @@
 //! streamer/train/anon_audios/000/<md5>/<start>_<end>.wav       22,050 Hz mono float32
 //! beat2/beat_english_v2.0.0/smplxflame_30/2_scott_0_1_1.npz    30 fps (mocap_frame_rate)
 //! beat2/beat_english_v2.0.0/wave16k/2_scott_0_1_1.wav          16 kHz mono PCM16
+//! beat2/beat_english_v2.0.0/train_test_split.csv                `id,type` per take
 //! ted_expressive/train/<vid>/0000.npz                          25 fps, audio_raw 16 kHz inside
 //! ted_expressive/index.csv
 //! ```
@@ -647,6 +648,12 @@ pub fn synthesise_smplx_corpora(
     )
     .map_err(|e| io_other(&motion, e.to_string()))?;
     write_audio(&wav, 16_000, 1, SampleFormat::Pcm16, &audio)?;
+    // The release's split table lists every take, including ones a copy
+    // may lack.
+    super::bvh::write_text_atomic(
+        &release.join("train_test_split.csv"),
+        format!("id,type\n{stem},train\n2_scott_0_2_2,test\n").as_bytes(),
+    )?;
     let beat2 = vec![SynthTake {
         motion,
         audio: wav,

@@ -1,0 +1,146 @@
+//! `gestadapt demo [--out DIR]`: the whole pipeline on synthetic corpora,
+//! stage by stage (synth → scan → split so far), printing where each output
+//! went. A stage whose output exists and is newer than its inputs is reused,
+//! so a rerun over the same DIR only redoes what is missing or stale.
+
+use std::path::{Path, PathBuf};
+use std::time::SystemTime;
+
+use anyhow::Context;
+use clap::Args;
+use gestadapt::scan::{ScanConfig, Status};
+use gestadapt::smplx::write_synthetic_model;
+use gestadapt::spec::CorpusSpec;
+use gestadapt::split::SplitConfig;
+use gestadapt::synth::{synthesise_bvh_corpora, synthesise_smplx_corpora, SynthConfig};
+
+use super::synth::SYNTHETIC_MODEL;
+
+/// The corpora synth writes, in the order the demo scans them.
+const CORPORA: [&str; 7] = [
+    "beat",
+    "beat2",
+    "show",
+    "streamer",
+    "ted_expressive",
+    "trinity",
+    "zeggs",
+];
+
+/// The demo corpora hold one to four recordings each: at the paper's 5 %
+/// no corpus would have a test side, so the demo holds out 30 %.
+const DEMO_TEST_FRACTION: f64 = 0.3;
+
+#[derive(Args, Debug)]
+pub struct DemoArgs {
+    /// Where everything goes (created if needed).
+    #[arg(long, value_name = "DIR", default_value = "gestadapt-demo")]
+    out: PathBuf,
+    /// Redo every stage, even where its output is up to date.
+    #[arg(long)]
+    fresh: bool,
+}
+
+/// What a stage did.
+enum Done {
+    Made,
+    Reused,
+}
+
+impl Done {
+    fn word(&self) -> &'static str {
+        match self {
+            Done::Made => "made  ",
+            Done::Reused => "reused",
+        }
+    }
+}
+
+fn modified(path: &Path) -> Option<SystemTime> {
+    std::fs::metadata(path).and_then(|m| m.modified()).ok()
+}
+
+/// True when `output` exists and is no older than any of `inputs`.
+fn up_to_date(output: &Path, inputs: &[PathBuf]) -> bool {
+    let Some(made) = modified(output) else {
+        return false;
+    };
+    inputs
+        .iter()
+        .all(|input| modified(input).is_some_and(|t| t <= made))
+}
+
+pub fn run(args: DemoArgs) -> anyhow::Result<()> {
+    let out = &args.out;
+    let corpora = out.join("corpora");
+    // Written last by the synth stage: the corpora are complete.
+    let synth_done = corpora.join("synth.json");
+    let config = SynthConfig::default();
+    let synth_stamp = serde_json::json!({"seed": config.seed, "minutes": config.minutes});
+    let reuse_synth = !args.fresh
+        && std::fs::read_to_string(&synth_done)
+            .ok()
+            .and_then(|text| serde_json::from_str::<serde_json::Value>(&text).ok())
+            .is_some_and(|stamp| stamp == synth_stamp);
+    let done = if reuse_synth {
+        Done::Reused
+    } else {
+        let model = corpora.join(SYNTHETIC_MODEL);
+        let dir = model.parent().expect("the model path has a directory");
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        write_synthetic_model(&model).with_context(|| format!("writing {}", model.display()))?;
+        synthesise_bvh_corpora(&corpora, &config)?;
+        synthesise_smplx_corpora(&corpora, &config)?;
+        gestadapt::atomic::write(&synth_done, format!("{synth_stamp}\n").as_bytes())
+            .with_context(|| format!("writing {}", synth_done.display()))?;
+        Done::Made
+    };
+    println!("synth  {} {}", done.word(), corpora.display());
+
+    let scans_dir = out.join("scans");
+    std::fs::create_dir_all(&scans_dir)
+        .with_context(|| format!("creating {}", scans_dir.display()))?;
+    let mut scans = Vec::new();
+    for corpus in CORPORA {
+        let table = scans_dir.join(format!("{corpus}.csv"));
+        let done = if !args.fresh && up_to_date(&table, std::slice::from_ref(&synth_done)) {
+            Done::Reused
+        } else {
+            let spec = CorpusSpec::find(corpus)?;
+            let found =
+                super::scan::run_scan(&spec, &corpora.join(corpus), &ScanConfig::default())?;
+            gestadapt::table::write(&found.rows, &table)?;
+            Done::Made
+        };
+        let rows: Vec<gestadapt::scan::Row> = gestadapt::table::read(&table)?;
+        let count = |status| rows.iter().filter(|r| r.status == status).count();
+        println!(
+            "scan   {} {} ({} ok, {} skipped, {} stray)",
+            done.word(),
+            table.display(),
+            count(Status::Ok),
+            count(Status::Skipped),
+            count(Status::Stray)
+        );
+        scans.push(table);
+    }
+
+    let split_table = out.join("split.csv");
+    let done = if !args.fresh && up_to_date(&split_table, &scans) {
+        Done::Reused
+    } else {
+        let config = SplitConfig {
+            test_fraction: DEMO_TEST_FRACTION,
+            ..SplitConfig::default()
+        };
+        let (rows, summary, warnings) = super::split::split(&scans, &config)?;
+        gestadapt::table::write(&rows, &split_table)?;
+        for warning in &warnings {
+            log::warn!("{warning}");
+        }
+        super::split::print_summary(&summary, &split_table);
+        Done::Made
+    };
+    println!("split  {} {}", done.word(), split_table.display());
+    Ok(())
+}

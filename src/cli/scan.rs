@@ -1,0 +1,119 @@
+//! `gestadapt scan --corpus NAME --root DIR --out FILE.csv`: lists a native
+//! release tree, one row per recording and per file that is not part of one
+//! (`schemas/scan-csv.json`), and prints a summary.
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+use clap::Args;
+use gestadapt::scan::{scan, Scan, ScanConfig, Status};
+
+use super::{find_spec, print_json};
+
+#[derive(Args, Debug)]
+pub struct ScanArgs {
+    /// The corpus spec: a built-in name (beat, beat2, show, streamer,
+    /// ted_expressive, trinity, zeggs) or a spec file.
+    #[arg(long, value_name = "NAME")]
+    corpus: String,
+    /// The corpus's release tree, as unpacked.
+    #[arg(long, value_name = "DIR")]
+    root: PathBuf,
+    /// The scan table to write.
+    #[arg(long, value_name = "FILE.csv")]
+    out: PathBuf,
+    /// Skip recordings whose audio covers less than this share of the motion.
+    #[arg(long, value_name = "F", default_value_t = ScanConfig::default().min_audio_coverage, value_parser = super::positive("share"))]
+    min_audio_coverage: f64,
+    /// Print the summary as JSON on stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+pub fn run(args: ScanArgs) -> anyhow::Result<()> {
+    let spec = find_spec(&args.corpus)?;
+    let config = ScanConfig {
+        min_audio_coverage: args.min_audio_coverage,
+    };
+    let found = run_scan(&spec, &args.root, &config)?;
+    gestadapt::table::write(&found.rows, &args.out)?;
+    for warning in &found.warnings {
+        log::warn!("{warning}");
+    }
+    let summary = summary(&spec.name, &found);
+    if args.json {
+        return print_json(&summary);
+    }
+    print_summary(&found, &args.out);
+    Ok(())
+}
+
+/// Scans with a progress bar on stderr (hidden when it is not a terminal).
+pub fn run_scan(
+    spec: &gestadapt::spec::CorpusSpec,
+    root: &std::path::Path,
+    config: &ScanConfig,
+) -> anyhow::Result<Scan> {
+    let bar = indicatif::ProgressBar::new_spinner().with_style(
+        indicatif::ProgressStyle::with_template(
+            "{spinner} {prefix}: {pos} recordings read, {elapsed}",
+        )
+        .expect("a valid template"),
+    );
+    bar.set_prefix(spec.name.clone());
+    let found = scan(spec, root, config, &|| bar.inc(1))
+        .with_context(|| format!("scanning {} under {}", spec.name, root.display()))?;
+    bar.finish_and_clear();
+    Ok(found)
+}
+
+/// Counts, hours and the reasons for everything not ok, for `--json`.
+pub fn summary(corpus: &str, found: &Scan) -> serde_json::Value {
+    let hours: f64 = found
+        .rows
+        .iter()
+        .filter(|r| r.status == Status::Ok)
+        .filter_map(|r| r.duration_s)
+        .sum::<f64>()
+        / 3600.0;
+    let listed: Vec<_> = found
+        .rows
+        .iter()
+        .filter(|r| r.status != Status::Ok)
+        .map(|r| serde_json::json!({"id": r.id, "status": r.status, "reason": r.reason}))
+        .collect();
+    serde_json::json!({
+        "corpus": corpus,
+        "ok": found.count(Status::Ok),
+        "skipped": found.count(Status::Skipped),
+        "stray": found.count(Status::Stray),
+        "hours": hours,
+        "not_ok": listed,
+        "warnings": found.warnings,
+    })
+}
+
+pub fn print_summary(found: &Scan, out: &std::path::Path) {
+    let hours: f64 = found
+        .rows
+        .iter()
+        .filter(|r| r.status == Status::Ok)
+        .filter_map(|r| r.duration_s)
+        .sum::<f64>()
+        / 3600.0;
+    println!(
+        "{} recordings ok ({hours:.2} h), {} skipped, {} stray files -> {}",
+        found.count(Status::Ok),
+        found.count(Status::Skipped),
+        found.count(Status::Stray),
+        out.display()
+    );
+    for row in found.rows.iter().filter(|r| r.status != Status::Ok) {
+        let status = if row.status == Status::Skipped {
+            "skipped"
+        } else {
+            "stray"
+        };
+        println!("  {status:<7} {}: {}", row.id, row.reason);
+    }
+}

@@ -1,0 +1,520 @@
+//! Listing a corpus's native release tree (`gestadapt scan`): one row per
+//! recording with its ids, speaker, paths, frame rate, length, audio and
+//! what the corpus's own split says, plus a row for every file that is not
+//! part of a recording, so nothing is dropped silently.
+//!
+//! The spec's `[layout]` says which files are recordings and where their
+//! audio is. Each recording is read as far as `inspect` reads it (headers and
+//! frame counts, no conversion), so a file that will not load is found here,
+//! listed as skipped with the reason, and the rest of the scan goes on. A
+//! recording with no audio, or audio that covers too little of its motion,
+//! is skipped too.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::io;
+use std::path::{Path, PathBuf};
+
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::audio;
+use crate::inspect;
+use crate::npz::NpzReader;
+use crate::spec::layout::{
+    AudioSource, EmbeddedAudio, Fields, Layout, OfficialLabel, OfficialSplit,
+};
+use crate::spec::CorpusSpec;
+use crate::table::TableError;
+
+/// How to scan.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ScanConfig {
+    /// A recording whose audio is shorter than this share of its motion is
+    /// skipped.
+    pub min_audio_coverage: f64,
+}
+
+impl Default for ScanConfig {
+    fn default() -> Self {
+        ScanConfig {
+            min_audio_coverage: 0.9,
+        }
+    }
+}
+
+/// What became of a file.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Status {
+    /// A recording the build will use.
+    Ok,
+    /// A recording the build cannot use; `reason` says why.
+    Skipped,
+    /// A file that is not part of any recording; `reason` says what it is.
+    Stray,
+}
+
+/// One row of the scan table (`schemas/scan-csv.json`). Numbers a row does
+/// not have (a stray file's frame rate, a skipped recording's audio) are
+/// empty.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Row {
+    /// `corpus/relative-path-without-extension`; a stray file keeps its
+    /// extension.
+    pub id: String,
+    /// The split group: the id, or the id of what it is a copy or a part of.
+    pub group: String,
+    pub corpus: String,
+    pub speaker: String,
+    pub status: Status,
+    pub reason: String,
+    /// What the corpus's own split says (`val` counts as train).
+    pub official_split: Option<OfficialLabel>,
+    pub fps: Option<f64>,
+    pub frames: Option<u64>,
+    pub duration_s: Option<f64>,
+    /// Contiguous parts of the motion (more than one where frames are missing).
+    pub segments: Option<usize>,
+    pub audio_rate_hz: Option<u32>,
+    pub audio_channels: Option<u16>,
+    pub audio_s: Option<f64>,
+    pub motion_bytes: Option<u64>,
+    pub audio_bytes: Option<u64>,
+    /// Absolute path of the motion file (of the file itself for a stray).
+    pub motion: PathBuf,
+    /// Absolute path of the audio file; for embedded audio, the motion file.
+    pub audio: Option<PathBuf>,
+    /// `; `-separated.
+    pub warnings: String,
+}
+
+/// A finished scan: rows sorted by id, and warnings about the whole tree.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Scan {
+    pub rows: Vec<Row>,
+    pub warnings: Vec<String>,
+}
+
+impl Scan {
+    /// Rows with `status`.
+    pub fn count(&self, status: Status) -> usize {
+        self.rows.iter().filter(|r| r.status == status).count()
+    }
+}
+
+/// Why a scan could not run at all (one bad recording never stops it).
+#[derive(Debug, thiserror::Error)]
+pub enum ScanError {
+    #[error("corpus `{corpus}` has no [layout] in its spec, so it cannot be scanned")]
+    NoLayout { corpus: String },
+    #[error("{}: {source}", path.display())]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: io::Error,
+    },
+    #[error(transparent)]
+    Table(#[from] TableError),
+    #[error("{}: {message}", path.display())]
+    TableColumn { path: PathBuf, message: String },
+}
+
+/// Where a recording's motion and audio are, found by walking the tree.
+struct Candidate {
+    relative: String,
+    fields: Fields,
+}
+
+/// Scans the release tree under `root` with `spec`'s layout; `tick` is
+/// called once per recording read (for a progress bar), from any thread.
+pub fn scan(
+    spec: &CorpusSpec,
+    root: &Path,
+    config: &ScanConfig,
+    tick: &(dyn Fn() + Sync),
+) -> Result<Scan, ScanError> {
+    let layout = spec.layout.as_ref().ok_or_else(|| ScanError::NoLayout {
+        corpus: spec.name.clone(),
+    })?;
+    let io_error = |path: &Path| {
+        let path = path.to_path_buf();
+        move |source| ScanError::Io { path, source }
+    };
+    let root = std::path::absolute(root).map_err(io_error(root))?;
+    if !root.is_dir() {
+        return Err(ScanError::Io {
+            path: root,
+            source: io::Error::new(io::ErrorKind::NotFound, "not a directory"),
+        });
+    }
+    let (files, unreadable) = walk(&root);
+    let mut warnings = Vec::new();
+    let table = match &layout.official {
+        Some(OfficialSplit::Table { .. }) => load_table(layout, &root, &mut warnings)?,
+        _ => None,
+    };
+
+    let mut candidates = Vec::new();
+    let mut others = Vec::new();
+    for relative in files {
+        match layout.match_motion(&relative) {
+            Some(fields) => candidates.push(Candidate { relative, fields }),
+            None if layout.is_companion(&relative) => {}
+            None => others.push(relative),
+        }
+    }
+    let mut rows: Vec<(Row, Option<String>)> = candidates
+        .par_iter()
+        .map(|c| {
+            let row = recording(spec, layout, &root, c, table.as_ref(), config);
+            tick();
+            row
+        })
+        .collect();
+    let claimed: BTreeSet<String> = rows.iter().filter_map(|(_, a)| a.clone()).collect();
+    let mut rows: Vec<Row> = rows.drain(..).map(|(row, _)| row).collect();
+    for relative in others.into_iter().filter(|r| !claimed.contains(r)) {
+        let reason = stray_reason(spec, layout, &relative);
+        rows.push(stray(spec, &root, &relative, reason));
+    }
+    for (relative, error) in unreadable {
+        rows.push(stray(
+            spec,
+            &root,
+            &relative,
+            format!("cannot be read: {error}"),
+        ));
+    }
+    rows.sort_by(|a, b| a.id.cmp(&b.id));
+    Ok(Scan { rows, warnings })
+}
+
+/// Every file under `root` as a `/`-separated relative path, sorted, and the
+/// entries that could not be read. Names starting with `.` (editor and OS
+/// litter, this tool's own partial files) are passed over.
+fn walk(root: &Path) -> (Vec<String>, Vec<(String, String)>) {
+    let mut files = Vec::new();
+    let mut unreadable = Vec::new();
+    let relative = |path: &Path| {
+        let rel = path.strip_prefix(root).unwrap_or(path);
+        rel.components()
+            .map(|c| c.as_os_str().to_string_lossy())
+            .collect::<Vec<_>>()
+            .join("/")
+    };
+    let entries = walkdir::WalkDir::new(root)
+        .follow_links(true)
+        .sort_by_file_name()
+        .into_iter()
+        .filter_entry(|e| e.depth() == 0 || !e.file_name().to_string_lossy().starts_with('.'));
+    for entry in entries {
+        match entry {
+            Ok(e) if e.file_type().is_file() => files.push(relative(e.path())),
+            Ok(_) => {}
+            Err(e) => {
+                let at = e.path().map(relative).unwrap_or_default();
+                unreadable.push((at, e.to_string()));
+            }
+        }
+    }
+    (files, unreadable)
+}
+
+/// The row of one recording and the relative path of the audio file it
+/// claims (so that file is not listed as a stray).
+fn recording(
+    spec: &CorpusSpec,
+    layout: &Layout,
+    root: &Path,
+    candidate: &Candidate,
+    table: Option<&Table>,
+    config: &ScanConfig,
+) -> (Row, Option<String>) {
+    let fields = &candidate.fields;
+    let motion = root.join(&candidate.relative);
+    let id = format!("{}/{}", spec.name, without_extension(&candidate.relative));
+    let group = match &layout.group {
+        Some(group) => format!("{}/{}", spec.name, group.render(fields)),
+        None => id.clone(),
+    };
+    let mut warnings = Vec::new();
+    let official_split = match table {
+        Some(table) => table.label(layout, fields, &mut warnings),
+        None => layout.label_from_fields(fields),
+    };
+    let mut row = Row {
+        id,
+        group,
+        corpus: spec.name.clone(),
+        speaker: layout.speaker.render(fields),
+        status: Status::Ok,
+        reason: String::new(),
+        official_split,
+        fps: None,
+        frames: None,
+        duration_s: None,
+        segments: None,
+        audio_rate_hz: None,
+        audio_channels: None,
+        audio_s: None,
+        motion_bytes: std::fs::metadata(&motion).ok().map(|m| m.len()),
+        audio_bytes: None,
+        motion: motion.clone(),
+        audio: None,
+        warnings: String::new(),
+    };
+    let skip = |mut row: Row, reason: String, warnings: Vec<String>| {
+        row.status = Status::Skipped;
+        row.reason = reason;
+        row.warnings = warnings.join("; ");
+        row
+    };
+
+    // The audio file is claimed before anything is read, so that a
+    // recording skipped for its motion does not leave its WAV as a stray.
+    let (claimed, no_audio) = match &layout.audio {
+        AudioSource::Files(candidates) => {
+            let tried: Vec<String> = candidates.iter().map(|t| t.render(fields)).collect();
+            let found = tried.iter().find(|r| root.join(r).is_file()).cloned();
+            let no_audio = format!("no audio (looked for {})", tried.join(", "));
+            (found, no_audio)
+        }
+        AudioSource::Embedded(_) => (None, String::new()),
+    };
+
+    match inspect::inspect(&motion, Some(spec), None) {
+        Ok(found) => {
+            row.fps = Some(found.fps.effective);
+            row.frames = Some(found.frames);
+            row.duration_s = Some(found.duration_s);
+            row.segments = Some(found.segments);
+            warnings.extend(found.warnings);
+            if !found.joints_missing.is_empty() {
+                let names: Vec<String> = found
+                    .joints_missing
+                    .iter()
+                    .map(|m| format!("{} ({})", m.unified, m.source))
+                    .collect();
+                let reason = format!("joints missing: {}", names.join(", "));
+                return (skip(row, reason, warnings), claimed);
+            }
+        }
+        Err(e) => return (skip(row, e.to_string(), warnings), claimed),
+    }
+
+    let audio = match (&layout.audio, &claimed) {
+        (AudioSource::Files(_), None) => return (skip(row, no_audio, warnings), None),
+        (AudioSource::Files(_), Some(relative)) => {
+            let path = root.join(relative);
+            row.audio_bytes = std::fs::metadata(&path).ok().map(|m| m.len());
+            row.audio = Some(path.clone());
+            audio::wav_info(&path)
+                .map(|info| (info.rate_hz, info.channels, info.duration_s()))
+                .map_err(|e| e.to_string())
+        }
+        (AudioSource::Embedded(embedded), _) => {
+            row.audio = Some(motion.clone());
+            embedded_audio(&motion, embedded)
+                .map(|(rate_hz, samples)| (rate_hz, 1, samples as f64 / rate_hz as f64))
+        }
+    };
+    match audio {
+        Ok((rate_hz, channels, seconds)) => {
+            row.audio_rate_hz = Some(rate_hz);
+            row.audio_channels = Some(channels);
+            row.audio_s = Some(seconds);
+        }
+        Err(reason) => return (skip(row, format!("audio: {reason}"), warnings), claimed),
+    }
+
+    let (audio_s, duration_s) = (row.audio_s.unwrap_or(0.0), row.duration_s.unwrap_or(0.0));
+    if audio_s < config.min_audio_coverage * duration_s {
+        let reason = if audio_s == 0.0 {
+            "no audio (the audio is empty)".to_string()
+        } else {
+            format!(
+                "audio covers {audio_s:.2} s of {duration_s:.2} s of motion ({:.0} %, below {:.0} %)",
+                100.0 * audio_s / duration_s,
+                100.0 * config.min_audio_coverage
+            )
+        };
+        return (skip(row, reason, warnings), claimed);
+    }
+    row.warnings = warnings.join("; ");
+    (row, claimed)
+}
+
+/// The rate and sample count of audio stored in a motion file's arrays.
+fn embedded_audio(path: &Path, embedded: &EmbeddedAudio) -> Result<(u32, usize), String> {
+    let mut npz = NpzReader::open(path).map_err(|e| e.to_string())?;
+    let samples = npz.read(&embedded.samples).map_err(|e| e.to_string())?;
+    let rate = npz.read(&embedded.rate).map_err(|e| e.to_string())?;
+    let rate_hz = match rate.to_f64().as_deref() {
+        Some([r]) if r.is_finite() && *r >= 1.0 && *r <= u32::MAX as f64 => *r as u32,
+        _ => return Err(format!("`{}` is not one positive rate", embedded.rate)),
+    };
+    if samples.shape.len() != 1 {
+        return Err(format!(
+            "`{}` has shape {:?}, expected one channel (N,)",
+            embedded.samples, samples.shape
+        ));
+    }
+    Ok((rate_hz, samples.len()))
+}
+
+/// Why a file that is neither a recording nor a companion is listed.
+fn stray_reason(spec: &CorpusSpec, layout: &Layout, relative: &str) -> String {
+    let extension = relative
+        .rsplit_once('.')
+        .map(|(_, e)| e.to_ascii_lowercase())
+        .unwrap_or_default();
+    let motion_extension = spec.format.extension();
+    if extension == "wav" {
+        "audio with no motion file".to_string()
+    } else if extension == motion_extension {
+        format!(
+            "a .{motion_extension} file outside the {} layout (recordings match `{}`)",
+            spec.name,
+            layout.motion.as_str()
+        )
+    } else {
+        format!("does not fit the {} layout", spec.name)
+    }
+}
+
+fn stray(spec: &CorpusSpec, root: &Path, relative: &str, reason: String) -> Row {
+    let path = root.join(relative);
+    Row {
+        id: format!("{}/{relative}", spec.name),
+        group: String::new(),
+        corpus: spec.name.clone(),
+        speaker: String::new(),
+        status: Status::Stray,
+        reason,
+        official_split: None,
+        fps: None,
+        frames: None,
+        duration_s: None,
+        segments: None,
+        audio_rate_hz: None,
+        audio_channels: None,
+        audio_s: None,
+        motion_bytes: std::fs::metadata(&path).ok().map(|m| m.len()),
+        audio_bytes: None,
+        motion: path,
+        audio: None,
+        warnings: String::new(),
+    }
+}
+
+fn without_extension(relative: &str) -> &str {
+    let file_start = relative.rfind('/').map_or(0, |i| i + 1);
+    match relative[file_start..].rfind('.') {
+        Some(dot) if dot > 0 => &relative[..file_start + dot],
+        _ => relative,
+    }
+}
+
+/// An official split table, keyed by its key column.
+struct Table {
+    file: String,
+    labels: BTreeMap<String, String>,
+}
+
+impl Table {
+    fn label(
+        &self,
+        layout: &Layout,
+        fields: &Fields,
+        warnings: &mut Vec<String>,
+    ) -> Option<OfficialLabel> {
+        let Some(OfficialSplit::Table { key, values, .. }) = &layout.official else {
+            return None;
+        };
+        let key = key.render(fields);
+        let Some(value) = self.labels.get(&key) else {
+            warnings.push(format!("`{key}` is not in {}", self.file));
+            return None;
+        };
+        let label = values.get(&value.to_lowercase()).copied();
+        if label.is_none() {
+            warnings.push(format!(
+                "{}: `{key}` has the unknown split `{value}`",
+                self.file
+            ));
+        }
+        label
+    }
+}
+
+/// Reads the first of the split source's tables that exists; none is a
+/// warning (the official split is then unknown), a malformed one an error.
+fn load_table(
+    layout: &Layout,
+    root: &Path,
+    warnings: &mut Vec<String>,
+) -> Result<Option<Table>, ScanError> {
+    let Some(OfficialSplit::Table {
+        files,
+        key_column,
+        column,
+        ..
+    }) = &layout.official
+    else {
+        return Ok(None);
+    };
+    let Some(file) = files.iter().find(|f| root.join(f).is_file()) else {
+        warnings.push(format!(
+            "no official split table ({} under {}): official_split is left empty",
+            files.join(" or "),
+            root.display()
+        ));
+        return Ok(None);
+    };
+    let path = root.join(file);
+    let csv_error = |source| {
+        ScanError::Table(TableError::Csv {
+            path: path.clone(),
+            source,
+        })
+    };
+    let mut reader = csv::Reader::from_path(&path).map_err(csv_error)?;
+    let headers = reader.headers().map_err(csv_error)?.clone();
+    let position = |name: &str| {
+        headers
+            .iter()
+            .position(|h| h.trim() == name)
+            .ok_or_else(|| ScanError::TableColumn {
+                path: path.clone(),
+                message: format!(
+                    "no column `{name}` (columns: {})",
+                    headers.iter().collect::<Vec<_>>().join(", ")
+                ),
+            })
+    };
+    let (key_at, value_at) = (position(key_column)?, position(column)?);
+    let mut labels = BTreeMap::new();
+    for record in reader.records() {
+        let record = record.map_err(csv_error)?;
+        if let (Some(key), Some(value)) = (record.get(key_at), record.get(value_at)) {
+            labels.insert(key.trim().to_string(), value.trim().to_string());
+        }
+    }
+    Ok(Some(Table {
+        file: file.clone(),
+        labels,
+    }))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ids_drop_only_the_last_extension_of_the_file_name() {
+        assert_eq!(without_extension("a/b.c/d.bvh"), "a/b.c/d");
+        assert_eq!(without_extension("a/b.c/d"), "a/b.c/d");
+        assert_eq!(without_extension("x.tar.gz"), "x.tar");
+        assert_eq!(without_extension("a/.hidden"), "a/.hidden");
+    }
+}
