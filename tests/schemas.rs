@@ -94,3 +94,133 @@ fn motion_file_schema_matches_the_writer() {
         }),
     );
 }
+
+/// The header line the table writer gives rows of type `T`.
+fn header_of<T: serde::Serialize>(row: T) -> Vec<String> {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("t.csv");
+    gestadapt::table::write(&[row], &path).unwrap();
+    let text = std::fs::read_to_string(&path).unwrap();
+    text.lines()
+        .next()
+        .unwrap()
+        .split(',')
+        .map(String::from)
+        .collect()
+}
+
+/// `columns` as the schema lists them, checked against the code's header.
+fn columns(header: &[String], columns: &[(&str, &str, &str)]) -> Vec<serde_json::Value> {
+    let names: Vec<&str> = columns.iter().map(|(name, _, _)| *name).collect();
+    assert_eq!(
+        header,
+        names.as_slice(),
+        "the schema must list the written columns in order"
+    );
+    columns
+        .iter()
+        .map(|(name, kind, meaning)| json!({"name": name, "type": kind, "meaning": meaning}))
+        .collect()
+}
+
+#[test]
+fn scan_table_schema_matches_the_writer() {
+    use gestadapt::scan::{Row, Status};
+    let header = header_of(Row {
+        id: String::new(),
+        group: String::new(),
+        corpus: String::new(),
+        speaker: String::new(),
+        status: Status::Ok,
+        reason: String::new(),
+        official_split: None,
+        fps: None,
+        frames: None,
+        duration_s: None,
+        segments: None,
+        audio_rate_hz: None,
+        audio_channels: None,
+        audio_s: None,
+        motion_bytes: None,
+        audio_bytes: None,
+        motion: "m".into(),
+        audio: None,
+        warnings: String::new(),
+    });
+    let columns = columns(
+        &header,
+        &[
+            ("id", "string", "recording id: corpus/relative-path-without-extension (a stray keeps its extension)"),
+            ("group", "string", "split group: the id, the original's id for a ZEGGS _mirror take, ted_expressive/<vid> for a TED clip; empty for a stray"),
+            ("corpus", "string", "the corpus spec's name"),
+            ("speaker", "string", "speaker as the layout names it (BEAT 2_scott, SHOW oliver, Streamer anchor id, TED video id, one actor for Trinity and ZEGGS)"),
+            ("status", "ok | skipped | stray", "ok: used by the build; skipped: a recording that cannot be used; stray: a file that is not part of any recording"),
+            ("reason", "string", "why a row is skipped or stray; empty when ok"),
+            ("official_split", "train | val | test | empty", "what the corpus's own split says (BEAT rules, ZEGGS info.csv validation, BEAT2 train_test_split.csv, SHOW, Streamer, Trinity and TED folders); empty where it says nothing"),
+            ("fps", "float", "native frame rate used to read the motion"),
+            ("frames", "integer", "data frames at the native rate"),
+            ("duration_s", "float", "frames / fps"),
+            ("segments", "integer", "contiguous parts of the motion (more than one where frames are missing)"),
+            ("audio_rate_hz", "integer", "native audio rate"),
+            ("audio_channels", "integer", "native audio channels"),
+            ("audio_s", "float", "audio length in seconds"),
+            ("motion_bytes", "integer", "size of the motion file (of the file itself for a stray)"),
+            ("audio_bytes", "integer", "size of the audio file; empty for audio inside the motion file"),
+            ("motion", "path", "absolute path of the motion file (of the file itself for a stray)"),
+            ("audio", "path", "absolute path of the audio file (the motion file when it carries its audio)"),
+            ("warnings", "string", "'; '-separated warnings from reading the recording"),
+        ],
+    );
+    check(
+        "scan-csv.json",
+        json!({
+            "schema": "gestadapt.scan-csv/1",
+            "description": "the table `gestadapt scan` writes: one row per recording and per stray file of a corpus release tree, sorted by id; CSV with a header line, empty fields for values a row does not have",
+            "columns": columns,
+        }),
+    );
+}
+
+#[test]
+fn split_table_schema_matches_the_writer() {
+    use gestadapt::split::{Side, SplitRow};
+    let header = header_of(SplitRow {
+        id: String::new(),
+        corpus: String::new(),
+        group: String::new(),
+        speaker: String::new(),
+        split: Side::Train,
+        official_split: None,
+    });
+    let columns = columns(
+        &header,
+        &[
+            ("id", "string", "recording id, as in the scan table"),
+            ("corpus", "string", "the corpus spec's name"),
+            (
+                "group",
+                "string",
+                "split group; every recording of a group is on the same side",
+            ),
+            ("speaker", "string", "as in the scan table"),
+            (
+                "split",
+                "train | test",
+                "the side the build puts the recording's windows on",
+            ),
+            (
+                "official_split",
+                "train | val | test | empty",
+                "the corpus's own split, as in the scan table",
+            ),
+        ],
+    );
+    check(
+        "split-csv.json",
+        json!({
+            "schema": "gestadapt.split-csv/1",
+            "description": "the table `gestadapt split` writes: one row per usable (ok) recording of the scan tables, sorted by id; per corpus, whole groups go to test in the order of a seeded hash of the group id while that brings the test share closer to --test-fraction, or, with --official, as the corpus's own split says (val counts as train)",
+            "columns": columns,
+        }),
+    );
+}

@@ -10,6 +10,7 @@ mod common;
 mod oracle;
 mod representation;
 mod samples;
+mod scan_split;
 mod schemas;
 mod smplx_corpora;
 mod synthetic;
