@@ -12,7 +12,10 @@
 //! else is an [`AudioError`] naming the file, including BEAT's MP3 with a
 //! `.wav` name. [`resample`] is rubato's FFT resampler, a band-limited
 //! synchronous converter that keeps the signal's timing exactly;
-//! [`load_16k`] chains the two. [`write_wav`] writes the same formats, with
+//! [`load_16k`] chains the two. [`wav_info`] reads only the header facts
+//! (for `gestadapt scan`). TED-Expressive exports carry their audio as
+//! arrays inside the clip's `.npz`: [`read_embedded`] and
+//! [`load_embedded_16k`] read it. [`write_wav`] writes the same formats, with
 //! the optional `LIST/INFO` chunk before `data` that real BEAT and SHOW
 //! files carry, to a temporary file that is renamed into place.
 //!
@@ -194,6 +197,8 @@ pub enum AudioError {
     DataBeforeFmt { path: PathBuf },
     #[error("{}: no data chunk", path.display())]
     NoData { path: PathBuf },
+    #[error("{}: audio arrays: {what}", path.display())]
+    Embedded { path: PathBuf, what: String },
     #[error("{}: cannot write WAV: {what}", path.display())]
     Write { path: PathBuf, what: String },
     #[error("cannot resample {from_hz} Hz to {to_hz} Hz: {reason}")]
@@ -212,6 +217,55 @@ struct Fmt {
     channels: u16,
     rate_hz: u32,
     format: SampleFormat,
+}
+
+/// Audio stored as arrays of an `.npz` motion file, as TED-Expressive
+/// exports carry it: `samples` of shape (N,) (mono) and `rate`, a scalar in
+/// Hz. At its own rate.
+pub fn read_embedded(path: &Path, samples: &str, rate: &str) -> Result<Audio, AudioError> {
+    let embedded = |what: String| AudioError::Embedded {
+        path: path.to_path_buf(),
+        what,
+    };
+    let mut npz = crate::npz::NpzReader::open(path).map_err(|e| embedded(e.to_string()))?;
+    let rate_array = npz.read(rate).map_err(|e| embedded(e.to_string()))?;
+    let rate_hz = match rate_array.to_f64().as_deref() {
+        Some([r]) if r.fract() == 0.0 && *r >= 1.0 && *r <= u32::MAX as f64 => *r as u32,
+        _ => {
+            return Err(embedded(format!(
+                "`{rate}` is not one positive whole rate in Hz"
+            )))
+        }
+    };
+    let array = npz.read(samples).map_err(|e| embedded(e.to_string()))?;
+    if array.shape.len() != 1 {
+        return Err(embedded(format!(
+            "`{samples}` has shape {:?}, expected (N,) mono samples",
+            array.shape
+        )));
+    }
+    let values = array.to_f64().ok_or_else(|| {
+        embedded(format!(
+            "`{samples}` holds {}, not numbers",
+            array.dtype_name()
+        ))
+    })?;
+    if values.iter().any(|v| !v.is_finite()) {
+        return Err(embedded(format!("`{samples}` has non-finite samples")));
+    }
+    Ok(Audio {
+        rate_hz,
+        samples: values.into_iter().map(|v| v as f32).collect(),
+    })
+}
+
+/// [`read_embedded`], resampled to 16 kHz.
+pub fn load_embedded_16k(path: &Path, samples: &str, rate: &str) -> Result<Audio, AudioError> {
+    let audio = read_embedded(path, samples, rate)?;
+    Ok(Audio {
+        rate_hz: DATASET_RATE_HZ,
+        samples: resample(&audio.samples, audio.rate_hz, DATASET_RATE_HZ)?,
+    })
 }
 
 /// Reads a WAV file and mixes it down to mono by averaging its channels.
@@ -1106,6 +1160,66 @@ mod tests {
             (s1, s2) = (v as f64 + coefficient * s1 - s2, s1);
         }
         s1 * s1 + s2 * s2 - coefficient * s1 * s2
+    }
+
+    #[test]
+    fn audio_inside_an_export_decodes_as_the_same_audio_in_a_wav() {
+        use crate::array::{Array, ArrayData};
+        use crate::npz::{write_npz, Compression};
+        let dir = tempfile::tempdir().unwrap();
+        let signal = render(22_050, 11_111, 0.5, 1);
+        let npz = dir.path().join("0000.npz");
+        let samples = Array {
+            shape: vec![signal.len()],
+            data: ArrayData::F32(signal.clone()),
+        };
+        let rate = Array {
+            shape: vec![],
+            data: ArrayData::I32(vec![22_050]),
+        };
+        write_npz(
+            &npz,
+            &[("audio_raw", &samples), ("audio_rate", &rate)],
+            Compression::Stored,
+        )
+        .unwrap();
+        let wav = dir.path().join("same.wav");
+        write_wav(&wav, 22_050, 1, SampleFormat::Float32, &signal, None).unwrap();
+        // The same f32 samples through the same resampler: bit for bit.
+        assert_eq!(
+            load_embedded_16k(&npz, "audio_raw", "audio_rate").unwrap(),
+            load_16k(&wav).unwrap()
+        );
+        let native = read_embedded(&npz, "audio_raw", "audio_rate").unwrap();
+        assert_eq!((native.rate_hz, native.samples), (22_050, signal));
+
+        let stereo = Array {
+            shape: vec![2, 4],
+            data: ArrayData::F32(vec![0.0; 8]),
+        };
+        write_npz(
+            &npz,
+            &[("audio_raw", &stereo), ("audio_rate", &rate)],
+            Compression::Stored,
+        )
+        .unwrap();
+        let err = read_embedded(&npz, "audio_raw", "audio_rate")
+            .unwrap_err()
+            .to_string();
+        assert_eq!(
+            err,
+            format!(
+                "{}: audio arrays: `audio_raw` has shape [2, 4], expected (N,) mono samples",
+                npz.display()
+            )
+        );
+        let err = read_embedded(&npz, "audio", "audio_rate")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.starts_with(&npz.display().to_string()) && err.contains("audio"),
+            "{err}"
+        );
     }
 
     #[test]

@@ -19,10 +19,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::audio;
 use crate::inspect;
-use crate::npz::NpzReader;
-use crate::spec::layout::{
-    AudioSource, EmbeddedAudio, Fields, Layout, OfficialLabel, OfficialSplit,
-};
+use crate::spec::layout::{AudioSource, Fields, Layout, OfficialLabel, OfficialSplit};
 use crate::spec::CorpusSpec;
 use crate::table::TableError;
 
@@ -314,8 +311,9 @@ fn recording(
         }
         (AudioSource::Embedded(embedded), _) => {
             row.audio = Some(motion.clone());
-            embedded_audio(&motion, embedded)
-                .map(|(rate_hz, samples)| (rate_hz, 1, samples as f64 / rate_hz as f64))
+            audio::read_embedded(&motion, &embedded.samples, &embedded.rate)
+                .map(|a| (a.rate_hz, 1, a.samples.len() as f64 / a.rate_hz as f64))
+                .map_err(|e| e.to_string())
         }
     };
     match audio {
@@ -342,24 +340,6 @@ fn recording(
     }
     row.warnings = warnings.join("; ");
     (row, claimed)
-}
-
-/// The rate and sample count of audio stored in a motion file's arrays.
-fn embedded_audio(path: &Path, embedded: &EmbeddedAudio) -> Result<(u32, usize), String> {
-    let mut npz = NpzReader::open(path).map_err(|e| e.to_string())?;
-    let samples = npz.read(&embedded.samples).map_err(|e| e.to_string())?;
-    let rate = npz.read(&embedded.rate).map_err(|e| e.to_string())?;
-    let rate_hz = match rate.to_f64().as_deref() {
-        Some([r]) if r.is_finite() && *r >= 1.0 && *r <= u32::MAX as f64 => *r as u32,
-        _ => return Err(format!("`{}` is not one positive rate", embedded.rate)),
-    };
-    if samples.shape.len() != 1 {
-        return Err(format!(
-            "`{}` has shape {:?}, expected one channel (N,)",
-            embedded.samples, samples.shape
-        ));
-    }
-    Ok((rate_hz, samples.len()))
 }
 
 /// Why a file that is neither a recording nor a companion is listed.
