@@ -133,12 +133,12 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
             test_fraction: DEMO_TEST_FRACTION,
             ..SplitConfig::default()
         };
-        let (rows, summary, warnings) = super::split::split(&scans, &config)?;
-        gestadapt::table::write(&rows, &split_table)?;
-        for warning in &warnings {
+        let split = super::split::split(&scans, &config)?;
+        gestadapt::table::write(&split.rows, &split_table)?;
+        for warning in &split.warnings {
             log::warn!("{warning}");
         }
-        super::split::print_summary(&summary, &split_table);
+        super::split::print_summary(&split.corpora, &split_table);
         Done::Made
     };
     println!("split  {} {}", done.word(), split_table.display());

@@ -67,15 +67,20 @@ pub fn run_scan(
     Ok(found)
 }
 
-/// Counts, hours and the reasons for everything not ok, for `--json`.
-pub fn summary(corpus: &str, found: &Scan) -> serde_json::Value {
-    let hours: f64 = found
+/// Hours of motion of the usable recordings.
+fn ok_hours(found: &Scan) -> f64 {
+    let seconds: f64 = found
         .rows
         .iter()
         .filter(|r| r.status == Status::Ok)
         .filter_map(|r| r.duration_s)
-        .sum::<f64>()
-        / 3600.0;
+        .sum();
+    seconds / 3600.0
+}
+
+/// Counts, hours and the reasons for everything not ok, for `--json`.
+pub fn summary(corpus: &str, found: &Scan) -> serde_json::Value {
+    let hours = ok_hours(found);
     let listed: Vec<_> = found
         .rows
         .iter()
@@ -94,13 +99,7 @@ pub fn summary(corpus: &str, found: &Scan) -> serde_json::Value {
 }
 
 pub fn print_summary(found: &Scan, out: &std::path::Path) {
-    let hours: f64 = found
-        .rows
-        .iter()
-        .filter(|r| r.status == Status::Ok)
-        .filter_map(|r| r.duration_s)
-        .sum::<f64>()
-        / 3600.0;
+    let hours = ok_hours(found);
     println!(
         "{} recordings ok ({hours:.2} h), {} skipped, {} stray files -> {}",
         found.count(Status::Ok),

@@ -58,28 +58,32 @@ pub fn run(args: SplitArgs) -> anyhow::Result<()> {
         seed: args.seed,
         official: args.official,
     };
-    let (rows, summary, warnings) = split(&args.scan, &config)?;
-    gestadapt::table::write(&rows, &args.out)?;
-    for warning in &warnings {
+    let split = split(&args.scan, &config)?;
+    gestadapt::table::write(&split.rows, &args.out)?;
+    for warning in &split.warnings {
         log::warn!("{warning}");
     }
     if args.json {
         return print_json(&serde_json::json!({
             "out": args.out,
-            "corpora": summary,
-            "warnings": warnings,
+            "corpora": split.corpora,
+            "warnings": split.warnings,
         }));
     }
-    print_summary(&summary, &args.out);
+    print_summary(&split.corpora, &args.out);
     Ok(())
 }
 
-/// Reads the scan tables and splits their usable recordings; returns the
-/// split rows (sorted by id), a summary per corpus, and warnings.
-pub fn split(
-    scans: &[PathBuf],
-    config: &SplitConfig,
-) -> anyhow::Result<(Vec<SplitRow>, BTreeMap<String, CorpusSplit>, Vec<String>)> {
+/// A split of scanned recordings.
+pub struct Split {
+    /// Sorted by id.
+    pub rows: Vec<SplitRow>,
+    pub corpora: BTreeMap<String, CorpusSplit>,
+    pub warnings: Vec<String>,
+}
+
+/// Reads the scan tables and splits their usable recordings.
+pub fn split(scans: &[PathBuf], config: &SplitConfig) -> anyhow::Result<Split> {
     let mut recordings: BTreeMap<String, (Row, &Path)> = BTreeMap::new();
     for path in scans {
         for row in gestadapt::table::read::<Row>(path)? {
@@ -151,7 +155,11 @@ pub fn split(
             official_split: r.official_split,
         })
         .collect();
-    Ok((out, summary, warnings))
+    Ok(Split {
+        rows: out,
+        corpora: summary,
+        warnings,
+    })
 }
 
 pub fn print_summary(summary: &BTreeMap<String, CorpusSplit>, out: &Path) {
