@@ -85,6 +85,33 @@ pub struct Row {
     pub warnings: String,
 }
 
+impl Row {
+    /// A row with nothing known yet but its motion file's size.
+    pub fn new(id: String, corpus: &str, status: Status, motion: PathBuf) -> Row {
+        Row {
+            group: String::new(),
+            corpus: corpus.to_string(),
+            speaker: String::new(),
+            status,
+            reason: String::new(),
+            official_split: None,
+            fps: None,
+            frames: None,
+            duration_s: None,
+            segments: None,
+            audio_rate_hz: None,
+            audio_channels: None,
+            audio_s: None,
+            motion_bytes: std::fs::metadata(&motion).ok().map(|m| m.len()),
+            audio_bytes: None,
+            motion,
+            audio: None,
+            warnings: String::new(),
+            id,
+        }
+    }
+}
+
 /// A finished scan: rows sorted by id, and warnings about the whole tree.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Scan {
@@ -146,10 +173,6 @@ pub fn scan(
     }
     let (files, unreadable) = walk(&root);
     let mut warnings = Vec::new();
-    let table = match &layout.official {
-        Some(OfficialSplit::Table { .. }) => load_table(layout, &root, &mut warnings)?,
-        _ => None,
-    };
 
     let mut candidates = Vec::new();
     let mut others = Vec::new();
@@ -160,6 +183,18 @@ pub fn scan(
             None => others.push(relative),
         }
     }
+    if candidates.is_empty() {
+        warnings.push(format!(
+            "no file under {} is a {} recording (they match `{}`): is --root the folder the release unpacks to?",
+            root.display(),
+            spec.name,
+            layout.motion.as_str()
+        ));
+    }
+    let table = match &layout.official {
+        Some(OfficialSplit::Table { .. }) => load_table(layout, &root, &mut warnings)?,
+        _ => None,
+    };
     let mut rows: Vec<(Row, Option<String>)> = candidates
         .par_iter()
         .map(|c| {
@@ -240,25 +275,10 @@ fn recording(
         None => layout.label_from_fields(fields),
     };
     let mut row = Row {
-        id,
         group,
-        corpus: spec.name.clone(),
         speaker: layout.speaker.render(fields),
-        status: Status::Ok,
-        reason: String::new(),
         official_split,
-        fps: None,
-        frames: None,
-        duration_s: None,
-        segments: None,
-        audio_rate_hz: None,
-        audio_channels: None,
-        audio_s: None,
-        motion_bytes: std::fs::metadata(&motion).ok().map(|m| m.len()),
-        audio_bytes: None,
-        motion: motion.clone(),
-        audio: None,
-        warnings: String::new(),
+        ..Row::new(id, &spec.name, Status::Ok, motion.clone())
     };
     let skip = |mut row: Row, reason: String, warnings: Vec<String>| {
         row.status = Status::Skipped;
@@ -363,27 +383,10 @@ fn stray_reason(spec: &CorpusSpec, layout: &Layout, relative: &str) -> String {
 }
 
 fn stray(spec: &CorpusSpec, root: &Path, relative: &str, reason: String) -> Row {
-    let path = root.join(relative);
+    let id = format!("{}/{relative}", spec.name);
     Row {
-        id: format!("{}/{relative}", spec.name),
-        group: String::new(),
-        corpus: spec.name.clone(),
-        speaker: String::new(),
-        status: Status::Stray,
         reason,
-        official_split: None,
-        fps: None,
-        frames: None,
-        duration_s: None,
-        segments: None,
-        audio_rate_hz: None,
-        audio_channels: None,
-        audio_s: None,
-        motion_bytes: std::fs::metadata(&path).ok().map(|m| m.len()),
-        audio_bytes: None,
-        motion: path,
-        audio: None,
-        warnings: String::new(),
+        ..Row::new(id, &spec.name, Status::Stray, root.join(relative))
     }
 }
 

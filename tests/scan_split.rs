@@ -13,16 +13,6 @@ use gestadapt::split::{Side, SplitRow};
 
 use crate::common::{gestadapt, json, python_has, shared};
 
-const CORPORA: [&str; 7] = [
-    "beat",
-    "beat2",
-    "show",
-    "streamer",
-    "ted_expressive",
-    "trinity",
-    "zeggs",
-];
-
 fn path_str(path: &Path) -> &str {
     path.to_str().unwrap()
 }
@@ -274,6 +264,15 @@ fn strays_missing_and_short_audio_are_listed_and_the_rest_scanned() {
         (json(&o), ())
     };
     assert_eq!(summary["ok"], 2);
+
+    // The wrong folder as root: every file a stray, and a hint.
+    let (summary, rows) = scan("zeggs", &dir.path().join("zeggs/clean"), &out);
+    assert!(rows.iter().all(|r| r.status == Status::Stray));
+    let hint = summary["warnings"][0].as_str().unwrap();
+    assert!(
+        hint.contains("is --root the folder the release unpacks to?"),
+        "{hint}"
+    );
 
     // A missing root is an error naming it, exit 1; an unknown corpus exit 2.
     let missing = dir.path().join("nowhere");
@@ -587,7 +586,7 @@ fn demo_runs_every_stage_then_reuses_what_is_done() {
     let split = std::fs::read(out.join("split.csv")).unwrap();
     let rows: Vec<SplitRow> = gestadapt::table::read(&out.join("split.csv")).unwrap();
     assert_eq!(rows.len(), 17);
-    for corpus in CORPORA {
+    for corpus in gestadapt::spec::builtin_names() {
         assert!(out.join("scans").join(format!("{corpus}.csv")).is_file());
     }
 

@@ -126,27 +126,7 @@ fn columns(header: &[String], columns: &[(&str, &str, &str)]) -> Vec<serde_json:
 #[test]
 fn scan_table_schema_matches_the_writer() {
     use gestadapt::scan::{Row, Status};
-    let header = header_of(Row {
-        id: String::new(),
-        group: String::new(),
-        corpus: String::new(),
-        speaker: String::new(),
-        status: Status::Ok,
-        reason: String::new(),
-        official_split: None,
-        fps: None,
-        frames: None,
-        duration_s: None,
-        segments: None,
-        audio_rate_hz: None,
-        audio_channels: None,
-        audio_s: None,
-        motion_bytes: None,
-        audio_bytes: None,
-        motion: "m".into(),
-        audio: None,
-        warnings: String::new(),
-    });
+    let header = header_of(Row::new("id".into(), "corpus", Status::Ok, "m".into()));
     let columns = columns(
         &header,
         &[

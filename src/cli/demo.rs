@@ -16,17 +16,6 @@ use gestadapt::synth::{synthesise_bvh_corpora, synthesise_smplx_corpora, SynthCo
 
 use super::synth::SYNTHETIC_MODEL;
 
-/// The corpora synth writes, in the order the demo scans them.
-const CORPORA: [&str; 7] = [
-    "beat",
-    "beat2",
-    "show",
-    "streamer",
-    "ted_expressive",
-    "trinity",
-    "zeggs",
-];
-
 /// The demo corpora hold one to four recordings each: at the paper's 5 %
 /// no corpus would have a test side, so the demo holds out 30 %.
 const DEMO_TEST_FRACTION: f64 = 0.3;
@@ -101,7 +90,8 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
     std::fs::create_dir_all(&scans_dir)
         .with_context(|| format!("creating {}", scans_dir.display()))?;
     let mut scans = Vec::new();
-    for corpus in CORPORA {
+    // synth writes every built-in corpus.
+    for corpus in gestadapt::spec::builtin_names() {
         let table = scans_dir.join(format!("{corpus}.csv"));
         let done = if !args.fresh && up_to_date(&table, std::slice::from_ref(&synth_done)) {
             Done::Reused
