@@ -143,7 +143,7 @@ pub enum ScanError {
     TableColumn { path: PathBuf, message: String },
 }
 
-/// Where a recording's motion and audio are, found by walking the tree.
+/// A file that matches the layout's motion pattern, with the pattern's fields.
 struct Candidate {
     relative: String,
     fields: Fields,
@@ -195,16 +195,16 @@ pub fn scan(
         Some(OfficialSplit::Table { .. }) => load_table(layout, &root, &mut warnings)?,
         _ => None,
     };
-    let mut rows: Vec<(Row, Option<String>)> = candidates
+    // Collected in the candidates' (sorted) order whatever the thread count.
+    let (mut rows, claimed): (Vec<Row>, Vec<Option<String>>) = candidates
         .par_iter()
         .map(|c| {
             let row = recording(spec, layout, &root, c, table.as_ref(), config);
             tick();
             row
         })
-        .collect();
-    let claimed: BTreeSet<String> = rows.iter().filter_map(|(_, a)| a.clone()).collect();
-    let mut rows: Vec<Row> = rows.drain(..).map(|(row, _)| row).collect();
+        .unzip();
+    let claimed: BTreeSet<String> = claimed.into_iter().flatten().collect();
     for relative in others.into_iter().filter(|r| !claimed.contains(r)) {
         let reason = stray_reason(spec, layout, &relative);
         rows.push(stray(spec, &root, &relative, reason));
