@@ -231,7 +231,7 @@ pub fn dimension_names() -> Vec<String> {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
     /// A T-pose-like frame built by hand: arms along ±X, palms down, fingers

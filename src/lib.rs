@@ -10,6 +10,7 @@
 pub mod array;
 pub mod atomic;
 pub mod audio;
+pub mod build;
 pub mod bvh;
 pub mod check;
 pub mod features;

@@ -1,0 +1,459 @@
+//! Cutting one recording into training windows (paper §III-C, DESIGN.md
+//! "Windows, envelopes, filters"): candidates every `stride` frames, each
+//! re-expressed facing +Z at its last history frame, encoded to 123-D,
+//! decoded with the canonical lengths for its wrists and envelope, and
+//! passed through the filters in order, every drop counted by reason.
+
+use nalgebra::{Rotation3, Vector3};
+use serde::{Deserialize, Serialize};
+
+use crate::build::config::BuildConfig;
+use crate::features::{self, Joints, FEATURE_DIM};
+use crate::skeleton::{ARM_LENGTH_M, JOINT_COUNT, LEFT_WRIST, RIGHT_WRIST, SPINE3};
+use crate::unify::facing_yaw_rad;
+
+/// Observed frames before the target.
+pub const HISTORY: usize = 4;
+/// Frames the model generates.
+pub const TARGET: usize = 30;
+/// Frames after the target that only test the envelope's stability.
+pub const EXTENSION: usize = 4;
+/// Frames a window stores: history and target.
+pub const STORED: usize = HISTORY + TARGET;
+/// Frames a candidate needs.
+pub const SPAN: usize = STORED + EXTENSION;
+/// Audio samples of a window: its 34 frames at 16 kHz, 34·16000/15 rounded down.
+pub const AUDIO_SAMPLES: usize = STORED * 16_000 / 15;
+/// Uncompressed bytes of one window's arrays (motion, wrists, envelopes,
+/// audio, start frame), for sizing shards.
+pub const WINDOW_BYTES: usize =
+    STORED * FEATURE_DIM * 4 + STORED * 6 * 4 + 2 * 6 * 4 + AUDIO_SAMPLES * 2 + 4;
+
+/// Why a candidate is dropped, in the order the filters apply.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Drop {
+    /// The recording ends before the extension frames.
+    NoExtension,
+    /// A frame of the candidate is missing (a gap in the source), or has a
+    /// degenerate skeleton that cannot be encoded.
+    MissingFrames,
+    /// Adding the extension moves an envelope bound by more than the threshold.
+    UnstableEnvelope,
+    /// Both wrists stay still over the target frames.
+    Stationary,
+    /// Too few voiced audio frames.
+    Silence,
+}
+
+/// How many candidates each filter dropped, and how many were kept.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Funnel {
+    pub candidates: u64,
+    pub no_extension: u64,
+    pub missing_frames: u64,
+    pub unstable_envelope: u64,
+    pub stationary: u64,
+    pub silence: u64,
+    pub kept: u64,
+}
+
+impl Funnel {
+    fn count(&mut self, drop: Drop) {
+        let counter = match drop {
+            Drop::NoExtension => &mut self.no_extension,
+            Drop::MissingFrames => &mut self.missing_frames,
+            Drop::UnstableEnvelope => &mut self.unstable_envelope,
+            Drop::Stationary => &mut self.stationary,
+            Drop::Silence => &mut self.silence,
+        };
+        *counter += 1;
+    }
+
+    /// Adds another funnel's counts.
+    pub fn add(&mut self, other: &Funnel) {
+        self.candidates += other.candidates;
+        self.no_extension += other.no_extension;
+        self.missing_frames += other.missing_frames;
+        self.unstable_envelope += other.unstable_envelope;
+        self.stationary += other.stationary;
+        self.silence += other.silence;
+        self.kept += other.kept;
+    }
+}
+
+/// A kept window, as a shard row stores it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Window {
+    /// 15 Hz index of the first history frame in the whole recording.
+    pub start_frame: u32,
+    /// 34 × 123 features, frame-major.
+    pub motion: Vec<f32>,
+    /// 34 × (left xyz, right xyz), canonical decoding, metres.
+    pub wrists: Vec<f32>,
+    /// Both wrists' box over the target frames: (lx, ux, ly, uy, lz, uz) in
+    /// arm lengths.
+    pub envelope: [f32; 6],
+    /// The same for every joint of the upper body but spine3 (the origin).
+    pub body_envelope: [f32; 6],
+    /// 16 kHz int16, [floor(start_frame·16000/15), +36266), zero-padded.
+    pub audio: Vec<i16>,
+}
+
+/// An axis-aligned box as (lx, ux, ly, uy, lz, uz).
+type Bounds = [f64; 6];
+
+fn empty_bounds() -> Bounds {
+    [
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    ]
+}
+
+fn include(bounds: &mut Bounds, p: &Vector3<f64>) {
+    for axis in 0..3 {
+        bounds[2 * axis] = bounds[2 * axis].min(p[axis]);
+        bounds[2 * axis + 1] = bounds[2 * axis + 1].max(p[axis]);
+    }
+}
+
+fn largest_side(bounds: &Bounds) -> f64 {
+    (0..3)
+        .map(|axis| bounds[2 * axis + 1] - bounds[2 * axis])
+        .fold(0.0, f64::max)
+}
+
+fn to_arm_lengths(bounds: &Bounds) -> [f32; 6] {
+    bounds.map(|b| (b / ARM_LENGTH_M) as f32)
+}
+
+/// A candidate's frames re-expressed facing +Z at its last history frame
+/// (yaw about +Y removed; spine3 at the origin of every frame), encoded,
+/// and decoded with the canonical lengths. `None` if a frame cannot be
+/// encoded.
+fn normalise(frames: &[Joints]) -> Option<(Vec<[f64; FEATURE_DIM]>, Vec<Joints>)> {
+    let yaw = facing_yaw_rad(&frames[HISTORY - 1]).unwrap_or(0.0);
+    let turn = Rotation3::from_axis_angle(&Vector3::y_axis(), -yaw);
+    let mut encoded = Vec::with_capacity(frames.len());
+    let mut decoded = Vec::with_capacity(frames.len());
+    for frame in frames {
+        let origin = frame[SPINE3];
+        let turned: Joints = std::array::from_fn(|j| turn * (frame[j] - origin));
+        let features = features::encode(&turned).ok()?;
+        decoded.push(features::decode(&features));
+        encoded.push(features);
+    }
+    Some((encoded, decoded))
+}
+
+/// The window's audio: 36,266 samples from floor(start·16000/15), int16,
+/// zero past the end of the recording.
+pub fn audio_slice(audio_16k: &[f32], start_frame: usize) -> Vec<i16> {
+    let first = start_frame * 16_000 / 15;
+    let mut slice = vec![0.0f32; AUDIO_SAMPLES];
+    if first < audio_16k.len() {
+        let end = (first + AUDIO_SAMPLES).min(audio_16k.len());
+        slice[..end - first].copy_from_slice(&audio_16k[first..end]);
+    }
+    crate::audio::to_i16(&slice)
+}
+
+/// Cuts a recording: `timeline` is its 15 Hz frames in canonical axes and
+/// metres (`None` where the source has no frame), `audio_16k` its audio.
+/// Each kept window goes to `keep`, in start order.
+pub fn cut(
+    timeline: &[Option<Joints>],
+    audio_16k: &[f32],
+    config: &BuildConfig,
+    mut keep: impl FnMut(Window),
+) -> Funnel {
+    let mut funnel = Funnel::default();
+    let mut start = 0;
+    while start + STORED <= timeline.len() {
+        funnel.candidates += 1;
+        match window(timeline, audio_16k, start, config) {
+            Ok(w) => {
+                funnel.kept += 1;
+                keep(w);
+            }
+            Err(drop) => funnel.count(drop),
+        }
+        start += config.stride;
+    }
+    funnel
+}
+
+/// The candidate starting at `start`, or the first filter that drops it.
+fn window(
+    timeline: &[Option<Joints>],
+    audio_16k: &[f32],
+    start: usize,
+    config: &BuildConfig,
+) -> Result<Window, Drop> {
+    if start + SPAN > timeline.len() {
+        return Err(Drop::NoExtension);
+    }
+    let frames: Vec<Joints> = timeline[start..start + SPAN]
+        .iter()
+        .map(|f| f.ok_or(Drop::MissingFrames))
+        .collect::<Result<_, _>>()?;
+    let (encoded, decoded) = normalise(&frames).ok_or(Drop::MissingFrames)?;
+
+    let wrists = |range: std::ops::Range<usize>| {
+        let mut bounds = empty_bounds();
+        for joints in &decoded[range] {
+            include(&mut bounds, &joints[LEFT_WRIST]);
+            include(&mut bounds, &joints[RIGHT_WRIST]);
+        }
+        bounds
+    };
+    let target = HISTORY..STORED;
+    let envelope = wrists(target.clone());
+    let extended = wrists(HISTORY..SPAN);
+    let shift = envelope
+        .iter()
+        .zip(&extended)
+        .map(|(a, b)| (a - b).abs() / ARM_LENGTH_M)
+        .fold(0.0, f64::max);
+    if shift > config.max_envelope_shift {
+        return Err(Drop::UnstableEnvelope);
+    }
+
+    let still = [LEFT_WRIST, RIGHT_WRIST].iter().all(|&wrist| {
+        let mut bounds = empty_bounds();
+        for joints in &decoded[target.clone()] {
+            include(&mut bounds, &joints[wrist]);
+        }
+        largest_side(&bounds) < config.min_wrist_travel_m
+    });
+    if still {
+        return Err(Drop::Stationary);
+    }
+
+    let audio = audio_slice(audio_16k, start);
+    let samples: Vec<f32> = audio.iter().map(|&s| s as f32 / 32_768.0).collect();
+    let voiced = crate::audio::voiced_fraction(
+        &samples,
+        crate::audio::VOICED_FRAME_MS,
+        config.voiced_threshold_dbfs,
+    );
+    if voiced < config.min_voiced_share {
+        return Err(Drop::Silence);
+    }
+
+    let mut body = empty_bounds();
+    for joints in &decoded[target] {
+        for joint in joints.iter().skip(SPINE3 + 1) {
+            include(&mut body, joint);
+        }
+    }
+    debug_assert_eq!(decoded[0].len(), JOINT_COUNT);
+    Ok(Window {
+        start_frame: start as u32,
+        motion: encoded[..STORED]
+            .iter()
+            .flat_map(|f| f.iter().map(|&v| v as f32))
+            .collect(),
+        wrists: decoded[..STORED]
+            .iter()
+            .flat_map(|j| {
+                [LEFT_WRIST, RIGHT_WRIST]
+                    .into_iter()
+                    .flat_map(move |w| j[w].iter().map(|&v| v as f32).collect::<Vec<_>>())
+            })
+            .collect(),
+        envelope: to_arm_lengths(&envelope),
+        body_envelope: to_arm_lengths(&body),
+        audio,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::skeleton::{CANONICAL_LENGTH_M, PARENTS, RIGHT_ELBOW};
+
+    /// The hand-built T-pose with every bone at its canonical length, so
+    /// the canonical decoding returns it unchanged.
+    fn canonical_pose() -> Joints {
+        let t = crate::features::tests::t_pose();
+        let mut j = t;
+        for k in 1..JOINT_COUNT {
+            let p = PARENTS[k].unwrap();
+            j[k] = j[p] + (t[k] - t[p]).normalize() * CANONICAL_LENGTH_M[k];
+        }
+        j
+    }
+
+    /// The pose with the right forearm (and hand) turned by `theta` about
+    /// +Z at the elbow.
+    fn pose(theta: f64) -> Joints {
+        let mut j = canonical_pose();
+        let elbow = j[RIGHT_ELBOW];
+        let turn = Rotation3::from_axis_angle(&Vector3::z_axis(), theta);
+        let subtree: Vec<usize> = (0..JOINT_COUNT)
+            .filter(|&k| {
+                let mut a = Some(k);
+                while let Some(x) = a {
+                    if x == RIGHT_ELBOW {
+                        return k != RIGHT_ELBOW;
+                    }
+                    a = PARENTS[x];
+                }
+                false
+            })
+            .collect();
+        for k in subtree {
+            j[k] = elbow + turn * (j[k] - elbow);
+        }
+        j
+    }
+
+    /// 116 frames: the forearm swings (period 10 frames) except over frames
+    /// 40..84, where it holds still at the swing's centre; frame 5 is
+    /// missing; the audio is a tone, silent over frames 10..54.
+    fn constructed() -> (Vec<Option<Joints>>, Vec<f32>) {
+        let timeline = (0..116)
+            .map(|t| {
+                let theta = if (40..84).contains(&t) {
+                    0.0
+                } else {
+                    0.5 * (std::f64::consts::TAU * t as f64 / 10.0).sin()
+                };
+                (t != 5).then(|| pose(theta))
+            })
+            .collect();
+        let samples = 116 * 16_000 / 15;
+        let audio = (0..samples)
+            .map(|i| {
+                let silent = (10 * 16_000 / 15..54 * 16_000 / 15).contains(&i);
+                if silent {
+                    0.0
+                } else {
+                    (0.1 * (std::f64::consts::TAU * 220.0 * i as f64 / 16_000.0).sin()) as f32
+                }
+            })
+            .collect();
+        (timeline, audio)
+    }
+
+    #[test]
+    fn the_funnel_of_a_constructed_recording_is_counted_by_reason() {
+        let (timeline, audio) = constructed();
+        let mut starts = Vec::new();
+        let funnel = cut(&timeline, &audio, &BuildConfig::default(), |w| {
+            starts.push(w.start_frame)
+        });
+        // Starts 0, 10, ..., 80 (80 + 34 <= 116): 0 spans the missing frame
+        // 5; 10 and 20 hear only silence; 40 is still; 50 is still but its
+        // extension swings; 80 + 38 > 116. 30, 60 and 70 are kept.
+        assert_eq!(
+            funnel,
+            Funnel {
+                candidates: 9,
+                no_extension: 1,
+                missing_frames: 1,
+                unstable_envelope: 1,
+                stationary: 1,
+                silence: 2,
+                kept: 3,
+            }
+        );
+        assert_eq!(starts, [30, 60, 70]);
+    }
+
+    #[test]
+    fn the_envelope_is_the_wrists_box_in_arm_lengths() {
+        let (timeline, audio) = constructed();
+        let mut kept = Vec::new();
+        cut(&timeline, &audio, &BuildConfig::default(), |w| kept.push(w));
+        let w = kept.iter().find(|w| w.start_frame == 60).unwrap();
+        // The pose faces +Z with spine3 at the origin, so the window frame is
+        // the pose's own; the box is taken straight from the built poses.
+        let mut expected = [
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+        ];
+        for frame in &timeline[64..94] {
+            let j = frame.unwrap();
+            for p in [j[LEFT_WRIST], j[RIGHT_WRIST]] {
+                for a in 0..3 {
+                    expected[2 * a] = expected[2 * a].min(p[a] / ARM_LENGTH_M);
+                    expected[2 * a + 1] = expected[2 * a + 1].max(p[a] / ARM_LENGTH_M);
+                }
+            }
+        }
+        for (got, want) in w.envelope.iter().zip(expected) {
+            assert!(
+                (*got as f64 - want).abs() < 1e-6,
+                "{:?} vs {expected:?}",
+                w.envelope
+            );
+        }
+        // The swing moves the right wrist in x and y only.
+        assert!(w.envelope[3] - w.envelope[2] > 0.2);
+        // Stored wrists are the decoded ones, frame-major, left then right.
+        let right_60 = timeline[60].unwrap()[RIGHT_WRIST];
+        for a in 0..3 {
+            assert!((w.wrists[3 + a] as f64 - right_60[a]).abs() < 1e-6);
+        }
+        assert_eq!(w.motion.len(), STORED * FEATURE_DIM);
+        assert_eq!(w.wrists.len(), STORED * 6);
+        assert_eq!(w.audio.len(), AUDIO_SAMPLES);
+    }
+
+    #[test]
+    fn a_turned_and_moved_copy_gives_the_same_windows() {
+        let (timeline, audio) = constructed();
+        let turn = Rotation3::from_axis_angle(&Vector3::y_axis(), 2.2);
+        let shift = Vector3::new(0.4, 1.1, -2.0);
+        let turned: Vec<Option<Joints>> = timeline
+            .iter()
+            .map(|f| f.map(|j| j.map(|p| turn * p + shift)))
+            .collect();
+        let config = BuildConfig::default();
+        let (mut a, mut b) = (Vec::new(), Vec::new());
+        assert_eq!(
+            cut(&timeline, &audio, &config, |w| a.push(w)),
+            cut(&turned, &audio, &config, |w| b.push(w))
+        );
+        for (x, y) in a.iter().zip(&b) {
+            let worst = x
+                .motion
+                .iter()
+                .zip(&y.motion)
+                .map(|(p, q)| (p - q).abs())
+                .fold(0.0, f32::max);
+            assert!(worst < 1e-5, "features differ by {worst}");
+            assert!(x
+                .envelope
+                .iter()
+                .zip(&y.envelope)
+                .all(|(p, q)| (p - q).abs() < 1e-5));
+            assert_eq!(x.audio, y.audio);
+        }
+    }
+
+    #[test]
+    fn a_click_lands_at_its_sample_of_each_window() {
+        // A click at 3.0 s (sample 48,000); a window starting at frame 40
+        // begins at sample floor(40·16000/15) = 42,666.
+        let mut audio = vec![0.0f32; 100_000];
+        audio[48_000] = 0.5;
+        let slice = audio_slice(&audio, 40);
+        assert_eq!(slice.len(), AUDIO_SAMPLES);
+        let loudest = (0..slice.len()).max_by_key(|&i| slice[i].abs()).unwrap();
+        assert_eq!((loudest, slice[loudest]), (48_000 - 42_666, 16_384));
+        // Past the end: zero padding.
+        let tail = audio_slice(&audio, 80);
+        assert!(tail[100_000 - 85_333..].iter().all(|&s| s == 0));
+        assert_eq!(audio_slice(&audio, 1000), vec![0; AUDIO_SAMPLES]);
+    }
+}
