@@ -22,6 +22,16 @@ pub enum Side {
     Test,
 }
 
+impl Side {
+    /// "train" or "test", as the tables write it.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Side::Train => "train",
+            Side::Test => "test",
+        }
+    }
+}
+
 /// One recording as the split sees it.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Member {

@@ -1,7 +1,606 @@
-//! The dataset build (`gestadapt build`): scanned and split recordings →
-//! windows → Parquet shards.
+//! The dataset build (`gestadapt build`, `gestadapt merge`): scanned and
+//! split recordings → windows → Parquet shards, with `build.json`.
 //!
-//! [`config`] holds the thresholds; [`window`] cuts one recording.
+//! [`config`] holds the thresholds; [`window`] cuts one recording;
+//! [`recording`] turns one recording into its spill file (resumable);
+//! [`shard`] is the row format; [`pack`] packs the spills into shards. This
+//! module reads the inputs, runs the recordings on a thread pool, and writes
+//! `build.json` (only what the inputs and config determine) and `run.json`
+//! (when, where, how many threads). A part build (`--part I/N`) stops after
+//! its spills and writes `part.json`; [`merge`] packs parts as one build.
 
 pub mod config;
+pub mod pack;
+pub mod recording;
+pub mod shard;
 pub mod window;
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
+
+use crate::scan::{Row, Status};
+use crate::spec::CorpusSpec;
+use crate::split::SplitRow;
+use config::BuildConfig;
+use pack::{ShardEntry, Spilled};
+use recording::{file_sha256, RecordingReport};
+use window::Funnel;
+
+/// Version stamped in `build.json`.
+pub const BUILD_SCHEMA: &str = "gestadapt.build/1";
+/// Version stamped in `part.json`.
+const PART_SCHEMA: &str = "gestadapt.part/1";
+
+/// A build that cannot run (bad bad recordings never stop one: they are
+/// reported).
+#[derive(Debug, thiserror::Error)]
+pub enum BuildError {
+    #[error(transparent)]
+    Table(#[from] crate::table::TableError),
+    #[error(transparent)]
+    Shard(#[from] shard::ShardError),
+    #[error("{}: {source}", path.display())]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error(transparent)]
+    Spec(#[from] crate::spec::SpecError),
+    /// Inputs that do not fit together (a usage or configuration error).
+    #[error("{0}")]
+    Inputs(String),
+}
+
+fn io_error(path: &Path) -> impl FnOnce(std::io::Error) -> BuildError + '_ {
+    move |source| BuildError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+/// A recording the build could not use, and why.
+#[derive(Clone, Debug, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
+pub struct Skipped {
+    pub id: String,
+    pub corpus: String,
+    pub reason: String,
+}
+
+/// `--part I/N`: the I-th of N deterministic subsets (1-based).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Part {
+    pub index: u64,
+    pub count: u64,
+}
+
+impl Part {
+    /// Whether recording `id` belongs to this part: by a hash of the id, so
+    /// a recording's part does not depend on the others.
+    pub fn holds(&self, id: &str) -> bool {
+        let digest = Sha256::digest(id.as_bytes());
+        let value = u64::from_le_bytes(digest[..8].try_into().expect("8 bytes"));
+        value % self.count == self.index - 1
+    }
+}
+
+/// How to build.
+#[derive(Clone, Debug)]
+pub struct BuildOptions {
+    pub config: BuildConfig,
+    /// Worker threads; `None` for one per core.
+    pub jobs: Option<usize>,
+    pub part: Option<Part>,
+    /// SMPL-X model per corpus name, overriding the specs'.
+    pub smplx_models: BTreeMap<String, PathBuf>,
+}
+
+/// Called once per finished recording, from any thread.
+pub type Progress<'a> = &'a (dyn Fn(&Finished) + Sync);
+
+/// What one recording came to, for progress.
+pub struct Finished {
+    pub input_bytes: u64,
+    pub windows: u64,
+}
+
+/// What a build or merge wrote.
+#[derive(Clone, Debug)]
+pub struct Outcome {
+    pub build: BuildJson,
+    pub built: usize,
+    pub reused: usize,
+}
+
+/// `build.json`: only what the inputs and config determine.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct BuildJson {
+    pub schema: String,
+    pub gestadapt_version: String,
+    pub shard_schema: String,
+    pub config: BuildConfig,
+    pub inputs: Inputs,
+    pub shards: Vec<ShardEntry>,
+    pub corpora: BTreeMap<String, CorpusSummary>,
+    pub total: CorpusSummary,
+}
+
+/// The inputs by id and checksum.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Inputs {
+    /// sha256 of the SMPL-X model of each SMPL-X corpus.
+    pub models: BTreeMap<String, String>,
+    pub recordings: Vec<InputRecording>,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct InputRecording {
+    pub id: String,
+    pub split: String,
+    pub motion_sha256: String,
+    pub audio_sha256: String,
+    pub windows: u64,
+}
+
+/// Per corpus (and in total): recordings, hours, windows and the funnel.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct CorpusSummary {
+    pub recordings: u64,
+    pub hours: f64,
+    pub windows: u64,
+    pub train_windows: u64,
+    pub test_windows: u64,
+    pub funnel: Funnel,
+    pub skipped: Vec<Skipped>,
+}
+
+/// `part.json`: a part build's results, for `merge`.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+struct PartJson {
+    schema: String,
+    gestadapt_version: String,
+    part: Part,
+    config: BuildConfig,
+    models: BTreeMap<String, String>,
+    /// Every recording of the whole build, so merge can check coverage.
+    expected: Vec<String>,
+    reports: Vec<RecordingReport>,
+    skipped: Vec<Skipped>,
+}
+
+/// The recordings to build, with their split and spec, and those the scan
+/// already skipped.
+struct Plan {
+    jobs: Vec<(Row, String)>,
+    scan_skipped: Vec<Skipped>,
+    specs: BTreeMap<String, CorpusSpec>,
+    models: BTreeMap<String, String>,
+}
+
+fn plan(scans: &[PathBuf], split: &Path, options: &BuildOptions) -> Result<Plan, BuildError> {
+    let mut rows: BTreeMap<String, Row> = BTreeMap::new();
+    for path in scans {
+        for row in crate::table::read::<Row>(path)? {
+            if row.status == Status::Stray {
+                continue;
+            }
+            if rows.contains_key(&row.id) {
+                return Err(BuildError::Inputs(format!(
+                    "recording `{}` is in two scan tables (the second: {})",
+                    row.id,
+                    path.display()
+                )));
+            }
+            rows.insert(row.id.clone(), row);
+        }
+    }
+    let sides: BTreeMap<String, SplitRow> = crate::table::read::<SplitRow>(split)?
+        .into_iter()
+        .map(|r| (r.id.clone(), r))
+        .collect();
+    for id in sides.keys() {
+        if rows.get(id).is_none_or(|r| r.status != Status::Ok) {
+            return Err(BuildError::Inputs(format!(
+                "{} lists `{id}`, which no scan table has as ok: rerun `gestadapt split` on these scans",
+                split.display()
+            )));
+        }
+    }
+    let mut jobs = Vec::new();
+    let mut scan_skipped = Vec::new();
+    for (id, row) in rows {
+        if row.status == Status::Skipped {
+            let reason = row.reason.replace(
+                &row.motion.display().to_string(),
+                &row.motion.file_name().unwrap_or_default().to_string_lossy(),
+            );
+            scan_skipped.push(Skipped {
+                id,
+                corpus: row.corpus,
+                reason,
+            });
+            continue;
+        }
+        let side = sides.get(&id).ok_or_else(|| {
+            BuildError::Inputs(format!(
+                "`{id}` is in a scan table but not in {}: rerun `gestadapt split` on these scans",
+                split.display()
+            ))
+        })?;
+        jobs.push((row, side.split.as_str().to_string()));
+    }
+    let mut specs = BTreeMap::new();
+    let mut models = BTreeMap::new();
+    for (row, _) in &jobs {
+        if specs.contains_key(&row.corpus) {
+            continue;
+        }
+        let mut spec = CorpusSpec::find(&row.corpus)?;
+        if let Some(smplx) = spec.smplx.as_mut() {
+            if let Some(model) = options.smplx_models.get(&row.corpus) {
+                smplx.model = model.clone();
+            }
+            let sha = file_sha256(&smplx.model).unwrap_or_else(|_| "missing".to_string());
+            models.insert(row.corpus.clone(), sha);
+        }
+        specs.insert(row.corpus.clone(), spec);
+    }
+    Ok(Plan {
+        jobs,
+        scan_skipped,
+        specs,
+        models,
+    })
+}
+
+impl From<serde_json::Error> for BuildError {
+    fn from(e: serde_json::Error) -> BuildError {
+        BuildError::Inputs(e.to_string())
+    }
+}
+
+/// What the config, code version and a corpus's model amount to: a spill
+/// made under another stamp is rebuilt.
+fn stamp(config: &BuildConfig, model: Option<&String>) -> String {
+    let text = serde_json::json!({
+        "config": config,
+        "version": env!("CARGO_PKG_VERSION"),
+        "shard_schema": shard::SCHEMA_VERSION,
+        "model": model,
+    })
+    .to_string();
+    recording::hex(&Sha256::digest(text.as_bytes()))
+}
+
+/// Removes the temporary files a killed run left under `dir`.
+fn remove_partials(dir: &Path) -> Result<(), BuildError> {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return Ok(());
+    };
+    for entry in entries.flatten() {
+        if entry
+            .file_name()
+            .to_string_lossy()
+            .starts_with(".gestadapt-partial-")
+        {
+            std::fs::remove_file(entry.path()).map_err(io_error(&entry.path()))?;
+        }
+    }
+    Ok(())
+}
+
+/// Runs `f` on a pool of `jobs` threads (or rayon's default).
+fn on_pool<T: Send>(jobs: Option<usize>, f: impl FnOnce() -> T + Send) -> Result<T, BuildError> {
+    let mut builder = rayon::ThreadPoolBuilder::new();
+    if let Some(jobs) = jobs {
+        builder = builder.num_threads(jobs);
+    }
+    let pool = builder
+        .build()
+        .map_err(|e| BuildError::Inputs(format!("cannot start {jobs:?} threads: {e}")))?;
+    Ok(pool.install(f))
+}
+
+/// Builds the dataset from scan and split tables into `out`.
+pub fn build(
+    scans: &[PathBuf],
+    split: &Path,
+    out: &Path,
+    options: &BuildOptions,
+    progress: Progress,
+) -> Result<Outcome, BuildError> {
+    let started = Instant::now();
+    options.config.validate().map_err(BuildError::Inputs)?;
+    let plan = plan(scans, split, options)?;
+    let spill_dir = out.join("spill");
+    std::fs::create_dir_all(&spill_dir).map_err(io_error(&spill_dir))?;
+    for dir in [
+        out.to_path_buf(),
+        spill_dir.clone(),
+        out.join("train"),
+        out.join("test"),
+    ] {
+        remove_partials(&dir)?;
+    }
+    let chosen: Vec<&(Row, String)> = plan
+        .jobs
+        .iter()
+        .filter(|(row, _)| options.part.is_none_or(|p| p.holds(&row.id)))
+        .collect();
+    let config = &options.config;
+    let results: Vec<Result<(RecordingReport, bool), Skipped>> = on_pool(options.jobs, || {
+        chosen
+            .par_iter()
+            .map(|(row, side)| {
+                let spec = &plan.specs[&row.corpus];
+                let job = recording::Job {
+                    row,
+                    split: side,
+                    spec,
+                };
+                let stamp = stamp(config, plan.models.get(&row.corpus));
+                let result = recording::build(&job, &spill_dir, config, &stamp);
+                let bytes = row.motion_bytes.unwrap_or(0) + row.audio_bytes.unwrap_or(0);
+                let windows = result.as_ref().map_or(0, |(r, _)| r.funnel.kept);
+                progress(&Finished {
+                    input_bytes: bytes,
+                    windows,
+                });
+                result.map_err(|reason| Skipped {
+                    id: row.id.clone(),
+                    corpus: row.corpus.clone(),
+                    reason,
+                })
+            })
+            .collect()
+    })?;
+    let mut reports = Vec::new();
+    let mut skipped = plan.scan_skipped.clone();
+    let (mut built, mut reused) = (0, 0);
+    for result in results {
+        match result {
+            Ok((report, was_reused)) => {
+                if was_reused {
+                    reused += 1;
+                } else {
+                    built += 1;
+                }
+                reports.push(report);
+            }
+            Err(skip) => skipped.push(skip),
+        }
+    }
+
+    if let Some(part) = options.part {
+        let json = PartJson {
+            schema: PART_SCHEMA.into(),
+            gestadapt_version: env!("CARGO_PKG_VERSION").into(),
+            part,
+            config: config.clone(),
+            models: plan.models.clone(),
+            expected: plan.jobs.iter().map(|(r, _)| r.id.clone()).collect(),
+            reports: reports.clone(),
+            skipped: skipped.clone(),
+        };
+        write_json(&out.join("part.json"), &json)?;
+    }
+    let spills: Vec<(RecordingReport, PathBuf)> = reports
+        .into_iter()
+        .map(|r| {
+            let path = recording::spill_path(&spill_dir, &r.id);
+            (r, path)
+        })
+        .collect();
+    let build = match options.part {
+        // A part stops at its spills; merge packs them.
+        Some(_) => summarise(config, plan.models, &spills, skipped, Vec::new()),
+        None => finish(out, config, plan.models, spills, skipped, options.jobs)?,
+    };
+    write_run_json(out, "build", started, options.jobs, built, reused)?;
+    Ok(Outcome {
+        build,
+        built,
+        reused,
+    })
+}
+
+/// Packs the spills of part builds into `out`, byte for byte as one build
+/// of all their recordings would.
+pub fn merge(parts: &[PathBuf], out: &Path, jobs: Option<usize>) -> Result<Outcome, BuildError> {
+    let started = Instant::now();
+    let mut jsons: Vec<(PathBuf, PartJson)> = Vec::new();
+    for dir in parts {
+        let path = dir.join("part.json");
+        let text = std::fs::read_to_string(&path).map_err(io_error(&path))?;
+        let json: PartJson = serde_json::from_str(&text)
+            .map_err(|e| BuildError::Inputs(format!("{}: {e}", path.display())))?;
+        jsons.push((dir.clone(), json));
+    }
+    let Some((_, first)) = jsons.first() else {
+        return Err(BuildError::Inputs("merge needs at least one part".into()));
+    };
+    let first = first.clone();
+    let mut seen = BTreeSet::new();
+    for (dir, json) in &jsons {
+        let same = json.config == first.config
+            && json.models == first.models
+            && json.expected == first.expected
+            && json.gestadapt_version == first.gestadapt_version
+            && json.part.count == first.part.count;
+        if !same {
+            return Err(BuildError::Inputs(format!(
+                "{} is a part of another build (its config, models, recordings or part count differ)",
+                dir.display()
+            )));
+        }
+        if !seen.insert(json.part.index) {
+            return Err(BuildError::Inputs(format!(
+                "part {}/{} is given twice",
+                json.part.index, json.part.count
+            )));
+        }
+    }
+    let missing: Vec<String> = (1..=first.part.count)
+        .filter(|i| !seen.contains(i))
+        .map(|i| format!("{i}/{}", first.part.count))
+        .collect();
+    if !missing.is_empty() {
+        return Err(BuildError::Inputs(format!(
+            "parts missing: {}",
+            missing.join(", ")
+        )));
+    }
+    let mut spills = Vec::new();
+    let mut skipped = BTreeSet::new();
+    for (dir, json) in &jsons {
+        for report in &json.reports {
+            spills.push((
+                report.clone(),
+                recording::spill_path(&dir.join("spill"), &report.id),
+            ));
+        }
+        skipped.extend(json.skipped.iter().cloned());
+    }
+    spills.sort_by(|a, b| a.0.id.cmp(&b.0.id));
+    std::fs::create_dir_all(out).map_err(io_error(out))?;
+    for dir in [out.to_path_buf(), out.join("train"), out.join("test")] {
+        remove_partials(&dir)?;
+    }
+    let build = finish(
+        out,
+        &first.config,
+        first.models.clone(),
+        spills,
+        skipped.into_iter().collect(),
+        jobs,
+    )?;
+    write_run_json(out, "merge", started, jobs, 0, 0)?;
+    Ok(Outcome {
+        build,
+        built: 0,
+        reused: 0,
+    })
+}
+
+/// Packs the spills (sorted by id) per split and writes `build.json`.
+fn finish(
+    out: &Path,
+    config: &BuildConfig,
+    models: BTreeMap<String, String>,
+    spills: Vec<(RecordingReport, PathBuf)>,
+    skipped: Vec<Skipped>,
+    jobs: Option<usize>,
+) -> Result<BuildJson, BuildError> {
+    let mut shards = Vec::new();
+    for split in ["test", "train"] {
+        let of_split: Vec<Spilled> = spills
+            .iter()
+            .filter(|(r, _)| r.split == split)
+            .map(|(r, path)| Spilled {
+                path: path.clone(),
+                rows: r.funnel.kept,
+            })
+            .collect();
+        let written = on_pool(jobs, || pack::pack(out, split, &of_split, config))??;
+        shards.extend(written);
+    }
+    let build = summarise(config, models, &spills, skipped, shards);
+    write_json(&out.join("build.json"), &build)?;
+    Ok(build)
+}
+
+fn summarise(
+    config: &BuildConfig,
+    models: BTreeMap<String, String>,
+    spills: &[(RecordingReport, PathBuf)],
+    mut skipped: Vec<Skipped>,
+    shards: Vec<ShardEntry>,
+) -> BuildJson {
+    skipped.sort();
+    let mut corpora: BTreeMap<String, CorpusSummary> = BTreeMap::new();
+    let mut total = CorpusSummary::default();
+    for (report, _) in spills {
+        for summary in [
+            corpora.entry(report.corpus.clone()).or_default(),
+            &mut total,
+        ] {
+            summary.recordings += 1;
+            summary.hours += report.hours();
+            summary.windows += report.funnel.kept;
+            match report.split.as_str() {
+                "test" => summary.test_windows += report.funnel.kept,
+                _ => summary.train_windows += report.funnel.kept,
+            }
+            summary.funnel.add(&report.funnel);
+        }
+    }
+    for skip in &skipped {
+        corpora
+            .entry(skip.corpus.clone())
+            .or_default()
+            .skipped
+            .push(skip.clone());
+        total.skipped.push(skip.clone());
+    }
+    BuildJson {
+        schema: BUILD_SCHEMA.into(),
+        gestadapt_version: env!("CARGO_PKG_VERSION").into(),
+        shard_schema: shard::SCHEMA_VERSION.into(),
+        config: config.clone(),
+        inputs: Inputs {
+            models,
+            recordings: spills
+                .iter()
+                .map(|(r, _)| InputRecording {
+                    id: r.id.clone(),
+                    split: r.split.clone(),
+                    motion_sha256: r.motion_sha256.clone(),
+                    audio_sha256: r.audio_sha256.clone(),
+                    windows: r.funnel.kept,
+                })
+                .collect(),
+        },
+        shards,
+        corpora,
+        total,
+    }
+}
+
+fn write_json(path: &Path, value: &impl Serialize) -> Result<(), BuildError> {
+    let text = serde_json::to_string_pretty(value)? + "\n";
+    crate::atomic::write(path, text.as_bytes()).map_err(io_error(path))
+}
+
+/// `run.json`: the facts of this run that `build.json` must not hold.
+fn write_run_json(
+    out: &Path,
+    command: &str,
+    started: Instant,
+    jobs: Option<usize>,
+    built: usize,
+    reused: usize,
+) -> Result<(), BuildError> {
+    let since_epoch = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs())
+        .unwrap_or(0);
+    let host = std::fs::read_to_string("/etc/hostname")
+        .map(|h| h.trim().to_string())
+        .unwrap_or_default();
+    let json = serde_json::json!({
+        "command": command,
+        "gestadapt_version": env!("CARGO_PKG_VERSION"),
+        "finished_unix_s": since_epoch,
+        "seconds": started.elapsed().as_secs_f64(),
+        "threads": jobs.unwrap_or_else(rayon::current_num_threads),
+        "host": host,
+        "recordings_built": built,
+        "recordings_reused": reused,
+    });
+    write_json(&out.join("run.json"), &json)
+}

@@ -1,6 +1,7 @@
 //! Subcommand arguments (clap derive, one `Args` struct per subcommand) and
 //! the dispatch to each subcommand's `run`.
 
+mod build;
 mod check_representation;
 mod convert;
 mod demo;
@@ -63,6 +64,10 @@ enum Command {
     /// Split scanned recordings into train and test, per corpus and by
     /// group (a take with its mirror, a TED video), seeded or official.
     Split(split::SplitArgs),
+    /// Build the dataset's shards from scan and split tables.
+    Build(build::BuildArgs),
+    /// Pack the parts of a `build --part I/N` run into one build.
+    Merge(build::MergeArgs),
     /// Run the pipeline on synthetic corpora it writes first (synth, scan,
     /// split), reusing what an earlier run over the same directory made.
     Demo(demo::DemoArgs),
@@ -114,6 +119,9 @@ struct UsageError(String);
 
 /// Exit code for an error: 2 for usage and configuration, 1 otherwise.
 pub fn exit_code(err: &anyhow::Error) -> u8 {
+    if err.chain().any(|e| e.is::<build::StrictFailure>()) {
+        return 3;
+    }
     let usage = err.chain().any(|e| {
         e.is::<SpecError>()
             || e.is::<UsageError>()
@@ -167,6 +175,8 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Synth(args) => synth::run(args),
         Command::Scan(args) => scan::run(args),
         Command::Split(args) => split::run(args),
+        Command::Build(args) => build::run(args),
+        Command::Merge(args) => build::run_merge(args),
         Command::Demo(args) => demo::run(args),
     }?;
     Ok(ExitCode::SUCCESS)

@@ -1,0 +1,181 @@
+//! The final pass of a build: packs the per-recording spills into shards
+//! of the configured size, per split, in recording-id order. Shard k of a
+//! split holds that split's windows [k·R, (k+1)·R); its row groups are cut
+//! at fixed offsets and each is handed to the writer as one batch, so the
+//! bytes depend only on the windows and the config — not on how recordings
+//! were scheduled or spilled — and shards are written in parallel.
+
+use std::collections::HashMap;
+use std::fs::File;
+use std::path::{Path, PathBuf};
+
+use arrow::array::RecordBatch;
+use arrow::compute::concat_batches;
+use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::build::config::BuildConfig;
+use crate::build::recording::file_sha256;
+use crate::build::shard::{arrow_schema, ParquetOut, ShardError};
+
+/// One recording's windows in its spill.
+#[derive(Clone, Debug)]
+pub struct Spilled {
+    pub path: PathBuf,
+    pub rows: u64,
+}
+
+/// A written shard, as `build.json` lists it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ShardEntry {
+    /// Relative to the build directory, `/`-separated.
+    pub path: String,
+    pub rows: u64,
+    pub sha256: String,
+}
+
+/// A run of rows of one spill.
+struct Piece<'a> {
+    spill: &'a Spilled,
+    offset: u64,
+    rows: u64,
+}
+
+/// The pieces of `spills` (concatenated) covering rows [start, end).
+fn pieces(spills: &[Spilled], start: u64, end: u64) -> Vec<Piece<'_>> {
+    let mut out = Vec::new();
+    let mut at = 0u64;
+    for spill in spills {
+        let (from, to) = (at.max(start), (at + spill.rows).min(end));
+        if from < to {
+            out.push(Piece {
+                spill,
+                offset: from - at,
+                rows: to - from,
+            });
+        }
+        at += spill.rows;
+        if at >= end {
+            break;
+        }
+    }
+    out
+}
+
+/// Writes `dir/<split>/shard-NNNNN.parquet` from `spills` (in order) and
+/// returns the shards; stale shards of an earlier build are removed.
+pub fn pack(
+    dir: &Path,
+    split: &str,
+    spills: &[Spilled],
+    config: &BuildConfig,
+) -> Result<Vec<ShardEntry>, ShardError> {
+    let split_dir = dir.join(split);
+    std::fs::create_dir_all(&split_dir).map_err(|source| ShardError::Io {
+        path: split_dir.clone(),
+        source,
+    })?;
+    let total: u64 = spills.iter().map(|s| s.rows).sum();
+    let per_shard = config.shard_rows() as u64;
+    let count = total.div_ceil(per_shard);
+    let names: Vec<String> = (0..count)
+        .map(|k| format!("shard-{k:05}.parquet"))
+        .collect();
+    remove_stale(&split_dir, &names)?;
+    (0..count)
+        .into_par_iter()
+        .map(|k| {
+            let (start, end) = (k * per_shard, ((k + 1) * per_shard).min(total));
+            let path = split_dir.join(&names[k as usize]);
+            write_shard(&path, split, k, &pieces(spills, start, end), config)?;
+            let sha256 = file_sha256(&path).map_err(|source| ShardError::Io {
+                path: path.clone(),
+                source,
+            })?;
+            Ok(ShardEntry {
+                path: format!("{split}/{}", names[k as usize]),
+                rows: end - start,
+                sha256,
+            })
+        })
+        .collect()
+}
+
+/// Removes `shard-*.parquet` files that are not in `keep`.
+fn remove_stale(dir: &Path, keep: &[String]) -> Result<(), ShardError> {
+    let io = |source| ShardError::Io {
+        path: dir.to_path_buf(),
+        source,
+    };
+    for entry in std::fs::read_dir(dir).map_err(io)? {
+        let entry = entry.map_err(io)?;
+        let name = entry.file_name().to_string_lossy().to_string();
+        if name.starts_with("shard-") && name.ends_with(".parquet") && !keep.contains(&name) {
+            std::fs::remove_file(entry.path()).map_err(io)?;
+        }
+    }
+    Ok(())
+}
+
+fn write_shard(
+    path: &Path,
+    split: &str,
+    index: u64,
+    pieces: &[Piece],
+    config: &BuildConfig,
+) -> Result<(), ShardError> {
+    let metadata = HashMap::from([
+        ("split".to_string(), split.to_string()),
+        ("shard".to_string(), index.to_string()),
+    ]);
+    let mut out = ParquetOut::create(path, metadata, config.zstd_level)?;
+    let schema = std::sync::Arc::new(arrow_schema());
+    let group = config.row_group_rows;
+    let mut buffered: Vec<RecordBatch> = Vec::new();
+    let mut buffered_rows = 0usize;
+    let flush = |buffered: &mut Vec<RecordBatch>, rows: usize, out: &mut ParquetOut| {
+        let all = concat_batches(&schema, buffered.iter()).expect("spills share the shard schema");
+        let group = all.slice(0, rows);
+        let rest = all.slice(rows, all.num_rows() - rows);
+        buffered.clear();
+        if rest.num_rows() > 0 {
+            buffered.push(rest);
+        }
+        out.write_row_group(&group)
+    };
+    for piece in pieces {
+        let spill = &piece.spill.path;
+        let parquet = |source| ShardError::Parquet {
+            path: spill.clone(),
+            source,
+        };
+        let file = File::open(spill).map_err(|source| ShardError::Io {
+            path: spill.clone(),
+            source,
+        })?;
+        let reader = ParquetRecordBatchReaderBuilder::try_new(file)
+            .map_err(parquet)?
+            .with_batch_size(group)
+            .with_offset(piece.offset as usize)
+            .with_limit(piece.rows as usize)
+            .build()
+            .map_err(parquet)?;
+        for batch in reader {
+            let batch = batch.map_err(|e| parquet(e.into()))?;
+            // The spill's schema carries its own metadata; the columns match.
+            let batch = RecordBatch::try_new(schema.clone(), batch.columns().to_vec())
+                .map_err(|e| parquet(e.into()))?;
+            buffered_rows += batch.num_rows();
+            buffered.push(batch);
+            while buffered_rows >= group {
+                flush(&mut buffered, group, &mut out)?;
+                buffered_rows -= group;
+            }
+        }
+    }
+    if buffered_rows > 0 {
+        flush(&mut buffered, buffered_rows, &mut out)?;
+    }
+    out.finish()
+}

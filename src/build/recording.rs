@@ -1,0 +1,223 @@
+//! One recording of the build: load its motion and audio, cut its windows,
+//! and write them to its spill file (shard schema, one file per recording)
+//! with a report of what happened in the file's metadata. A finished spill
+//! whose report matches the inputs is reused, which is what makes a killed
+//! build resumable.
+
+use std::collections::HashMap;
+use std::io::Read;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
+
+use crate::audio;
+use crate::build::config::BuildConfig;
+use crate::build::shard::{batch, ParquetOut, RowLabels, ShardError};
+use crate::build::window::{cut, Funnel, Window};
+use crate::features::Joints;
+use crate::load;
+use crate::scan::Row;
+use crate::spec::layout::AudioSource;
+use crate::spec::CorpusSpec;
+
+/// The metadata key of a spill's report.
+const REPORT_KEY: &str = "gestadapt.recording";
+
+/// zstd level of the spills: they are read once, by the final pass.
+const SPILL_ZSTD_LEVEL: i32 = 1;
+
+/// What the build made of one recording; the spill's metadata holds it, and
+/// `build.json` lists its parts.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RecordingReport {
+    pub id: String,
+    pub corpus: String,
+    pub speaker: String,
+    pub split: String,
+    /// sha256 of the motion file and of the audio file (the same for audio
+    /// inside the motion file).
+    pub motion_sha256: String,
+    pub audio_sha256: String,
+    /// What the config, code and models amount to (see `Build::stamp`).
+    pub stamp: String,
+    /// 15 Hz frames of the recording, gaps included.
+    pub frames: u64,
+    pub funnel: Funnel,
+}
+
+impl RecordingReport {
+    pub fn hours(&self) -> f64 {
+        self.frames as f64 / 15.0 / 3600.0
+    }
+}
+
+/// One recording to build: its scan row, split side and spec.
+pub struct Job<'a> {
+    pub row: &'a Row,
+    pub split: &'a str,
+    pub spec: &'a CorpusSpec,
+}
+
+/// The spill file of a recording id under `dir`.
+pub fn spill_path(dir: &Path, id: &str) -> PathBuf {
+    let digest = Sha256::digest(id.as_bytes());
+    let name: String = digest[..12].iter().map(|b| format!("{b:02x}")).collect();
+    dir.join(format!("{name}.parquet"))
+}
+
+/// sha256 of a file, hex.
+pub fn file_sha256(path: &Path) -> std::io::Result<String> {
+    let mut file = std::fs::File::open(path)?;
+    let mut hasher = Sha256::new();
+    let mut buffer = vec![0u8; 1 << 20];
+    loop {
+        let n = file.read(&mut buffer)?;
+        if n == 0 {
+            break;
+        }
+        hasher.update(&buffer[..n]);
+    }
+    Ok(hex(&hasher.finalize()))
+}
+
+pub fn hex(bytes: &[u8]) -> String {
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+/// Builds (or reuses) the spill of `job` under `spill_dir`. `Ok(None)`
+/// never happens; an `Err` is the reason the recording is skipped, with
+/// file paths shortened to file names (reports hold no absolute paths).
+pub fn build(
+    job: &Job,
+    spill_dir: &Path,
+    config: &BuildConfig,
+    stamp: &str,
+) -> Result<(RecordingReport, bool), String> {
+    let row = job.row;
+    let audio_path = row.audio.clone().unwrap_or_else(|| row.motion.clone());
+    let shorten = |message: String| shorten_paths(&message, &[&row.motion, &audio_path]);
+    let motion_sha256 =
+        file_sha256(&row.motion).map_err(|e| shorten(format!("{}: {e}", row.motion.display())))?;
+    let audio_sha256 = if audio_path == row.motion {
+        motion_sha256.clone()
+    } else {
+        file_sha256(&audio_path).map_err(|e| shorten(format!("{}: {e}", audio_path.display())))?
+    };
+    let path = spill_path(spill_dir, &row.id);
+    if let Some(report) = read_report(&path) {
+        if report.id == row.id
+            && report.motion_sha256 == motion_sha256
+            && report.audio_sha256 == audio_sha256
+            && report.stamp == stamp
+            && report.split == job.split
+        {
+            return Ok((report, true));
+        }
+    }
+
+    let takes =
+        load::load_segments(&row.motion, job.spec, None).map_err(|e| shorten(e.to_string()))?;
+    let length = takes
+        .iter()
+        .map(|t| t.first_frame + t.frames.len())
+        .max()
+        .unwrap_or(0);
+    let mut timeline: Vec<Option<Joints>> = vec![None; length];
+    for take in &takes {
+        for (k, frame) in take.frames.iter().enumerate() {
+            timeline[take.first_frame + k] = Some(*frame);
+        }
+    }
+    let audio_16k = match job.spec.layout.as_ref().map(|l| &l.audio) {
+        Some(AudioSource::Embedded(embedded)) => {
+            audio::load_embedded_16k(&audio_path, &embedded.samples, &embedded.rate)
+        }
+        _ => audio::load_16k(&audio_path),
+    }
+    .map_err(|e| shorten(e.to_string()))?
+    .samples;
+
+    let mut report = RecordingReport {
+        id: row.id.clone(),
+        corpus: row.corpus.clone(),
+        speaker: row.speaker.clone(),
+        split: job.split.to_string(),
+        motion_sha256,
+        audio_sha256,
+        stamp: stamp.to_string(),
+        frames: length as u64,
+        funnel: Funnel::default(),
+    };
+    let labels = RowLabels {
+        corpus: row.corpus.clone(),
+        recording: row.id.clone(),
+        speaker: row.speaker.clone(),
+        split: job.split.to_string(),
+    };
+    write_spill(&path, &labels, &timeline, &audio_16k, config, &mut report)
+        .map_err(|e| shorten(e.to_string()))?;
+    Ok((report, false))
+}
+
+/// Cuts the windows and writes them in row groups of the configured size;
+/// the report, with its funnel, goes into the footer.
+fn write_spill(
+    path: &Path,
+    labels: &RowLabels,
+    timeline: &[Option<Joints>],
+    audio_16k: &[f32],
+    config: &BuildConfig,
+    report: &mut RecordingReport,
+) -> Result<(), ShardError> {
+    // The funnel is known only after cutting, and the footer is written
+    // last: the report is set just before finishing.
+    let mut out = ParquetOut::create(path, HashMap::new(), SPILL_ZSTD_LEVEL)?;
+    let schema = out.schema();
+    let mut pending: Vec<Window> = Vec::with_capacity(config.row_group_rows);
+    let mut failed = None;
+    let funnel = cut(timeline, audio_16k, config, |window| {
+        pending.push(window);
+        if pending.len() == config.row_group_rows {
+            if failed.is_none() {
+                failed = out.write_row_group(&batch(&schema, labels, &pending)).err();
+            }
+            pending.clear();
+        }
+    });
+    if let Some(e) = failed {
+        return Err(e);
+    }
+    if !pending.is_empty() {
+        out.write_row_group(&batch(&schema, labels, &pending))?;
+    }
+    report.funnel = funnel;
+    let text = serde_json::to_string(report).expect("a report serialises");
+    out.set_metadata(REPORT_KEY, text);
+    out.finish()
+}
+
+/// The report of a finished spill, if `path` is one.
+pub fn read_report(path: &Path) -> Option<RecordingReport> {
+    let file = std::fs::File::open(path).ok()?;
+    let reader = parquet::file::reader::SerializedFileReader::new(file).ok()?;
+    use parquet::file::reader::FileReader;
+    let metadata = reader.metadata().file_metadata().key_value_metadata()?;
+    let text = metadata
+        .iter()
+        .find(|kv| kv.key == REPORT_KEY)?
+        .value
+        .as_ref()?;
+    serde_json::from_str(text).ok()
+}
+
+/// Replaces each of `paths` in `message` by its file name.
+fn shorten_paths(message: &str, paths: &[&PathBuf]) -> String {
+    let mut out = message.to_string();
+    for path in paths {
+        if let Some(name) = path.file_name() {
+            out = out.replace(&path.display().to_string(), &name.to_string_lossy());
+        }
+    }
+    out
+}
