@@ -590,23 +590,32 @@ fn demo_runs_every_stage_then_reuses_what_is_done() {
         assert!(out.join("scans").join(format!("{corpus}.csv")).is_file());
     }
 
+    // The build says what each filter dropped.
+    assert!(
+        first.contains("build  made") && first.contains("candidates"),
+        "{first}"
+    );
+    let build = std::fs::read(out.join("build/build.json")).unwrap();
+
     let second = run(&[]);
     assert!(!second.contains("made"), "{second}");
-    assert_eq!(second.matches("reused").count(), 9);
+    assert_eq!(second.matches("reused").count(), 10);
+    assert!(second.contains("candidates"), "the funnel again: {second}");
 
-    // A lost scan table is remade, and the split after it.
+    // A lost scan table is remade, and the split and build after it.
     std::fs::remove_file(out.join("scans/zeggs.csv")).unwrap();
     let third = run(&[]);
-    assert_eq!(third.matches("made").count(), 2, "{third}");
+    assert_eq!(third.matches("made").count(), 3, "{third}");
     assert!(third.contains("scan   made") && third.contains("split  made"));
     assert_eq!(
         std::fs::read(out.join("split.csv")).unwrap(),
         split,
         "same inputs, same bytes"
     );
+    assert_eq!(std::fs::read(out.join("build/build.json")).unwrap(), build);
 
     let fresh = run(&["--fresh"]);
-    assert_eq!(fresh.matches("made").count(), 9, "{fresh}");
+    assert_eq!(fresh.matches("made").count(), 10, "{fresh}");
 }
 
 #[test]

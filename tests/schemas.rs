@@ -204,3 +204,40 @@ fn split_table_schema_matches_the_writer() {
         }),
     );
 }
+
+#[test]
+fn shard_schema_matches_the_writer() {
+    let schema = gestadapt::build::shard::arrow_schema();
+    let meanings = [
+        ("corpus", "the corpus spec's name"),
+        ("recording", "recording id (schemas/scan-csv.json)"),
+        ("speaker", "as in the scan table"),
+        ("split", "train or test (the shard's folder)"),
+        ("start_frame", "15 Hz index, in the whole recording, of the window's first history frame"),
+        ("motion", "34 frames x 123 features (schemas/features.json), frame-major; frames 0-3 history, 4-33 target; the subject faces +Z at frame 3, spine3 at the origin of every frame"),
+        ("wrists", "34 frames x (left xyz, right xyz), metres, canonical-length decoding of motion"),
+        ("envelope", "(lx, ux, ly, uy, lz, uz): the smallest axis-aligned box holding both wrists over the 30 target frames, in arm lengths (0.69 m)"),
+        ("body_envelope", "the same box for every upper-body joint but spine3"),
+        ("audio", "16 kHz mono int16, samples [floor(start_frame*16000/15), +36266), zero past the end of the recording"),
+    ];
+    let fields: Vec<&str> = schema.fields().iter().map(|f| f.name().as_str()).collect();
+    let names: Vec<&str> = meanings.iter().map(|(n, _)| *n).collect();
+    assert_eq!(fields, names);
+    let columns: Vec<_> = schema
+        .fields()
+        .iter()
+        .zip(meanings)
+        .map(|(f, (_, meaning))| json!({"name": f.name(), "type": f.data_type().to_string(), "meaning": meaning}))
+        .collect();
+    let metadata: std::collections::BTreeMap<_, _> = schema.metadata().iter().collect();
+    check(
+        "shard.json",
+        json!({
+            "schema": gestadapt::build::shard::SCHEMA_VERSION,
+            "description": "one Parquet row per window (zstd; row groups of row_group_rows windows); train/shard-NNNNN.parquet and test/shard-NNNNN.parquet under the build directory, listed with rows and sha256 in build.json; shard k of a split holds that split's windows [k*R, (k+1)*R) in recording-id order, R = shard_mb*1e6/90128",
+            "columns": columns,
+            "metadata": metadata,
+            "file_metadata_also": {"split": "train or test", "shard": "k"},
+        }),
+    );
+}

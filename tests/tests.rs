@@ -5,6 +5,7 @@
 //! the Python oracles follow the same rule.
 
 mod bad_input;
+mod build;
 mod cli;
 mod common;
 mod oracle;

@@ -1,5 +1,5 @@
 //! `gestadapt demo [--out DIR]`: the whole pipeline on synthetic corpora,
-//! stage by stage (synth → scan → split so far), printing where each output
+//! stage by stage (synth → scan → split → build so far), printing where each output
 //! went. A stage whose output exists and is newer than its inputs is reused,
 //! so a rerun over the same DIR only redoes what is missing or stale.
 
@@ -8,6 +8,8 @@ use std::time::SystemTime;
 
 use anyhow::Context;
 use clap::Args;
+use gestadapt::build::config::BuildConfig;
+use gestadapt::build::{BuildJson, BuildOptions};
 use gestadapt::scan::{ScanConfig, Status};
 use gestadapt::smplx::write_synthetic_model;
 use gestadapt::spec::CorpusSpec;
@@ -132,5 +134,35 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
         Done::Made
     };
     println!("split  {} {}", done.word(), split_table.display());
+
+    let build_dir = out.join("build");
+    let build_json = build_dir.join("build.json");
+    let mut inputs = scans.clone();
+    inputs.push(split_table.clone());
+    let (done, build) = if !args.fresh && up_to_date(&build_json, &inputs) {
+        let text = std::fs::read_to_string(&build_json)
+            .with_context(|| format!("reading {}", build_json.display()))?;
+        (Done::Reused, serde_json::from_str::<BuildJson>(&text)?)
+    } else {
+        let model = corpora.join(SYNTHETIC_MODEL);
+        let options = BuildOptions {
+            config: BuildConfig::default(),
+            jobs: None,
+            part: None,
+            smplx_models: gestadapt::spec::builtin_names()
+                .map(|corpus| (corpus.to_string(), model.clone()))
+                .collect(),
+        };
+        let outcome = super::build::run_build(&scans, &split_table, &build_dir, &options)?;
+        (Done::Made, outcome.build)
+    };
+    super::build::print_funnel(&build);
+    println!(
+        "build  {} {} ({} shards, {} windows)",
+        done.word(),
+        build_dir.display(),
+        build.shards.len(),
+        build.total.windows
+    );
     Ok(())
 }

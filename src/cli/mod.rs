@@ -69,7 +69,7 @@ enum Command {
     /// Pack the parts of a `build --part I/N` run into one build.
     Merge(build::MergeArgs),
     /// Run the pipeline on synthetic corpora it writes first (synth, scan,
-    /// split), reusing what an earlier run over the same directory made.
+    /// split, build), reusing what an earlier run over the same directory made.
     Demo(demo::DemoArgs),
 }
 
