@@ -18,6 +18,7 @@ pub mod inspect;
 pub mod load;
 pub mod motion_file;
 pub mod npz;
+pub mod parquet_file;
 pub mod pickle;
 pub mod resample;
 pub mod scan;

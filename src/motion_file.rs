@@ -10,7 +10,7 @@
 
 use std::collections::HashMap;
 use std::fs::File;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::Arc;
 
 use arrow::array::{Array, FixedSizeListArray, Float32Array, Int32Array, RecordBatch};
@@ -46,23 +46,7 @@ pub struct MotionFile {
 }
 
 /// A motion file that cannot be written or read.
-#[derive(Debug, thiserror::Error)]
-pub enum MotionFileError {
-    #[error("{}: {source}", path.display())]
-    Io {
-        path: PathBuf,
-        #[source]
-        source: std::io::Error,
-    },
-    #[error("{}: {source}", path.display())]
-    Parquet {
-        path: PathBuf,
-        #[source]
-        source: parquet::errors::ParquetError,
-    },
-    #[error("{}: {message}", path.display())]
-    Invalid { path: PathBuf, message: String },
-}
+pub type MotionFileError = crate::parquet_file::ParquetFileError;
 
 fn list_field(name: &str, size: usize) -> Field {
     let item = Field::new("item", DataType::Float32, false);

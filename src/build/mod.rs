@@ -36,7 +36,7 @@ pub const BUILD_SCHEMA: &str = "gestadapt.build/1";
 /// Version stamped in `part.json`.
 const PART_SCHEMA: &str = "gestadapt.part/1";
 
-/// A build that cannot run (bad bad recordings never stop one: they are
+/// A build that cannot run (a bad recording never stops one: it is
 /// reported).
 #[derive(Debug, thiserror::Error)]
 pub enum BuildError {
@@ -294,6 +294,23 @@ fn remove_partials(dir: &Path) -> Result<(), BuildError> {
     Ok(())
 }
 
+/// Removes spills of recordings this build does not hold (left by an
+/// earlier build over other inputs), so `spill/` does not grow.
+fn remove_other_spills(spill_dir: &Path, chosen: &[&(Row, String)]) -> Result<(), BuildError> {
+    let keep: BTreeSet<PathBuf> = chosen
+        .iter()
+        .map(|(row, _)| recording::spill_path(spill_dir, &row.id))
+        .collect();
+    let entries = std::fs::read_dir(spill_dir).map_err(io_error(spill_dir))?;
+    for entry in entries.flatten() {
+        let path = entry.path();
+        if path.extension().is_some_and(|e| e == "parquet") && !keep.contains(&path) {
+            std::fs::remove_file(&path).map_err(io_error(&path))?;
+        }
+    }
+    Ok(())
+}
+
 /// Runs `f` on a pool of `jobs` threads (or rayon's default).
 fn on_pool<T: Send>(jobs: Option<usize>, f: impl FnOnce() -> T + Send) -> Result<T, BuildError> {
     let mut builder = rayon::ThreadPoolBuilder::new();
@@ -375,6 +392,8 @@ pub fn build(
             Err(skip) => skipped.push(skip),
         }
     }
+
+    remove_other_spills(&spill_dir, &chosen)?;
 
     if let Some(part) = options.part {
         let json = PartJson {

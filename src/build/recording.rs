@@ -85,9 +85,10 @@ pub fn hex(bytes: &[u8]) -> String {
     bytes.iter().map(|b| format!("{b:02x}")).collect()
 }
 
-/// Builds (or reuses) the spill of `job` under `spill_dir`. `Ok(None)`
-/// never happens; an `Err` is the reason the recording is skipped, with
-/// file paths shortened to file names (reports hold no absolute paths).
+/// Builds the spill of `job` under `spill_dir`, or reuses a finished one
+/// made from the same inputs and stamp (then the flag is true). An `Err` is
+/// the reason the recording is skipped, with file paths shortened to file
+/// names (reports hold no absolute paths).
 pub fn build(
     job: &Job,
     spill_dir: &Path,

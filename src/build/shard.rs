@@ -29,23 +29,7 @@ use crate::features::FEATURE_DIM;
 pub const SCHEMA_VERSION: &str = "gestadapt.shard/1";
 
 /// A shard or spill that cannot be written or read.
-#[derive(Debug, thiserror::Error)]
-pub enum ShardError {
-    #[error("{}: {source}", path.display())]
-    Io {
-        path: PathBuf,
-        #[source]
-        source: std::io::Error,
-    },
-    #[error("{}: {source}", path.display())]
-    Parquet {
-        path: PathBuf,
-        #[source]
-        source: parquet::errors::ParquetError,
-    },
-    #[error("{}: {message}", path.display())]
-    Invalid { path: PathBuf, message: String },
-}
+pub type ShardError = crate::parquet_file::ParquetFileError;
 
 fn list_field(name: &str, item: DataType, size: usize) -> Field {
     let item = Field::new("item", item, false);

@@ -31,7 +31,7 @@ pub const WINDOW_BYTES: usize =
 
 /// Why a candidate is dropped, in the order the filters apply.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Drop {
+pub enum DropReason {
     /// The recording ends before the extension frames.
     NoExtension,
     /// A frame of the candidate is missing (a gap in the source), or has a
@@ -58,13 +58,13 @@ pub struct Funnel {
 }
 
 impl Funnel {
-    fn count(&mut self, drop: Drop) {
+    fn count(&mut self, drop: DropReason) {
         let counter = match drop {
-            Drop::NoExtension => &mut self.no_extension,
-            Drop::MissingFrames => &mut self.missing_frames,
-            Drop::UnstableEnvelope => &mut self.unstable_envelope,
-            Drop::Stationary => &mut self.stationary,
-            Drop::Silence => &mut self.silence,
+            DropReason::NoExtension => &mut self.no_extension,
+            DropReason::MissingFrames => &mut self.missing_frames,
+            DropReason::UnstableEnvelope => &mut self.unstable_envelope,
+            DropReason::Stationary => &mut self.stationary,
+            DropReason::Silence => &mut self.silence,
         };
         *counter += 1;
     }
@@ -192,15 +192,15 @@ fn window(
     audio_16k: &[f32],
     start: usize,
     config: &BuildConfig,
-) -> Result<Window, Drop> {
+) -> Result<Window, DropReason> {
     if start + SPAN > timeline.len() {
-        return Err(Drop::NoExtension);
+        return Err(DropReason::NoExtension);
     }
     let frames: Vec<Joints> = timeline[start..start + SPAN]
         .iter()
-        .map(|f| f.ok_or(Drop::MissingFrames))
+        .map(|f| f.ok_or(DropReason::MissingFrames))
         .collect::<Result<_, _>>()?;
-    let (encoded, decoded) = normalise(&frames).ok_or(Drop::MissingFrames)?;
+    let (encoded, decoded) = normalise(&frames).ok_or(DropReason::MissingFrames)?;
 
     let wrists = |range: std::ops::Range<usize>| {
         let mut bounds = empty_bounds();
@@ -219,7 +219,7 @@ fn window(
         .map(|(a, b)| (a - b).abs() / ARM_LENGTH_M)
         .fold(0.0, f64::max);
     if shift > config.max_envelope_shift {
-        return Err(Drop::UnstableEnvelope);
+        return Err(DropReason::UnstableEnvelope);
     }
 
     let still = [LEFT_WRIST, RIGHT_WRIST].iter().all(|&wrist| {
@@ -230,7 +230,7 @@ fn window(
         largest_side(&bounds) < config.min_wrist_travel_m
     });
     if still {
-        return Err(Drop::Stationary);
+        return Err(DropReason::Stationary);
     }
 
     let audio = audio_slice(audio_16k, start);
@@ -241,7 +241,7 @@ fn window(
         config.voiced_threshold_dbfs,
     );
     if voiced < config.min_voiced_share {
-        return Err(Drop::Silence);
+        return Err(DropReason::Silence);
     }
 
     let mut body = empty_bounds();
@@ -373,14 +373,7 @@ mod tests {
         let w = kept.iter().find(|w| w.start_frame == 60).unwrap();
         // The pose faces +Z with spine3 at the origin, so the window frame is
         // the pose's own; the box is taken straight from the built poses.
-        let mut expected = [
-            f64::INFINITY,
-            f64::NEG_INFINITY,
-            f64::INFINITY,
-            f64::NEG_INFINITY,
-            f64::INFINITY,
-            f64::NEG_INFINITY,
-        ];
+        let mut expected = empty_bounds();
         for frame in &timeline[64..94] {
             let j = frame.unwrap();
             for p in [j[LEFT_WRIST], j[RIGHT_WRIST]] {

@@ -140,6 +140,7 @@ pub fn run_merge(args: MergeArgs) -> anyhow::Result<()> {
 fn usage(e: gestadapt::build::BuildError) -> anyhow::Error {
     match e {
         gestadapt::build::BuildError::Inputs(message) => UsageError(message).into(),
+        gestadapt::build::BuildError::Spec(e) => UsageError(e.to_string()).into(),
         other => other.into(),
     }
 }
