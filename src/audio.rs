@@ -734,11 +734,15 @@ pub fn to_i16(samples: &[f32]) -> Vec<i16> {
         .collect()
 }
 
-/// x·scale rounded and clamped to the signed range of `scale` = 2^(bits-1).
-/// Computed in f64 so PCM32's 2^31 range is exact.
+/// x·scale rounded half away from zero and clamped to the signed range of
+/// `scale` = 2^(bits-1). In f64, x·scale and x·scale ± 0.5 are exact (an
+/// f32 has 24 significant bits; with a fraction, |x·scale| < 2^24), so
+/// truncating the shifted value rounds exactly, without a libm `round`
+/// call (which was 2.5 % of a build).
 fn quantise(x: f32, scale: f64) -> i64 {
-    // `as` maps NaN to 0.
-    (x as f64 * scale).round().clamp(-scale, scale - 1.0) as i64
+    let v = x as f64 * scale;
+    // `as` truncates toward zero and maps NaN to 0.
+    ((v + 0.5f64.copysign(v)) as i64).clamp(-scale as i64, scale as i64 - 1)
 }
 
 /// Share of the whole `frame_ms` frames of 16 kHz mono audio whose RMS

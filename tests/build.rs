@@ -176,7 +176,11 @@ fn shards_are_byte_identical_across_thread_counts_runs_and_parts() {
         serde_json::from_str(&std::fs::read_to_string(two.join("run.json")).unwrap()).unwrap();
     assert_eq!(run["threads"], 2);
 
-    // A rerun over a finished build reuses every spill and changes nothing.
+    // The spills are gone once the shards hold the windows.
+    let spills = std::fs::read_dir(two.join("spill")).map_or(0, |d| d.count());
+    assert_eq!(spills, 0);
+
+    // A rerun over a finished build finds it up to date and changes nothing.
     let o = run_build(&scans, &split, &model, &two, &["--json"]);
     let summary = json(&o);
     assert_eq!(summary["built"], 0);
@@ -236,7 +240,7 @@ fn a_build_killed_part_way_resumes_to_the_same_bytes() {
             .map(|d| {
                 d.flatten()
                     .filter(|e| {
-                        e.file_name().to_string_lossy().ends_with(".parquet")
+                        e.file_name().to_string_lossy().ends_with(".spill")
                             && !e.file_name().to_string_lossy().starts_with('.')
                     })
                     .count()

@@ -31,7 +31,8 @@ pub struct BuildConfig {
     pub shard_mb: f64,
     /// Windows per Parquet row group (what a streaming reader holds at once).
     pub row_group_rows: usize,
-    /// zstd level of the shards (1-22).
+    /// zstd level of the shards (1-22). 1: level 3 made shards 6 % smaller
+    /// and the whole build 20 % slower (measured on the synthetic corpora).
     pub zstd_level: i32,
 }
 
@@ -45,7 +46,7 @@ impl Default for BuildConfig {
             voiced_threshold_dbfs: crate::audio::VOICED_THRESHOLD_DBFS,
             shard_mb: 256.0,
             row_group_rows: 128,
-            zstd_level: 3,
+            zstd_level: 1,
         }
     }
 }

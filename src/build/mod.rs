@@ -6,13 +6,16 @@
 //! [`shard`] is the row format; [`pack`] packs the spills into shards. This
 //! module reads the inputs, runs the recordings on a thread pool, and writes
 //! `build.json` (only what the inputs and config determine) and `run.json`
-//! (when, where, how many threads). A part build (`--part I/N`) stops after
+//! (when, where, how many threads). Spills are removed once the shards are
+//! written; a rerun over a finished build checks the inputs' checksums
+//! against `build.json` and, when nothing changed, leaves it as it is. A part build (`--part I/N`) stops after
 //! its spills and writes `part.json`; [`merge`] packs parts as one build.
 
 pub mod config;
 pub mod pack;
 pub mod recording;
 pub mod shard;
+pub mod spill;
 pub mod window;
 
 use std::collections::{BTreeMap, BTreeSet};
@@ -294,6 +297,72 @@ fn remove_partials(dir: &Path) -> Result<(), BuildError> {
     Ok(())
 }
 
+/// The finished build in `out`, when `build.json` is there and was made
+/// from the same recordings (by checksum), splits, config, code and models.
+fn up_to_date(
+    out: &Path,
+    plan: &Plan,
+    config: &BuildConfig,
+    jobs: Option<usize>,
+) -> Result<Option<BuildJson>, BuildError> {
+    let Ok(text) = std::fs::read_to_string(out.join("build.json")) else {
+        return Ok(None);
+    };
+    let Ok(previous) = serde_json::from_str::<BuildJson>(&text) else {
+        return Ok(None);
+    };
+    // A recording that failed last time is retried, so a build that
+    // skipped any beyond the scan's own is never up to date.
+    let skipped: BTreeSet<&str> = previous
+        .total
+        .skipped
+        .iter()
+        .map(|k| k.id.as_str())
+        .collect();
+    let scan_skipped: BTreeSet<&str> = plan.scan_skipped.iter().map(|k| k.id.as_str()).collect();
+    let same_setup = previous.config == *config
+        && previous.inputs.models == plan.models
+        && previous.gestadapt_version == env!("CARGO_PKG_VERSION")
+        && previous.inputs.recordings.len() == plan.jobs.len()
+        && skipped == scan_skipped;
+    if !same_setup {
+        return Ok(None);
+    }
+    let listed: BTreeMap<&str, &InputRecording> = previous
+        .inputs
+        .recordings
+        .iter()
+        .map(|r| (r.id.as_str(), r))
+        .collect();
+    let unchanged = on_pool(jobs, || {
+        plan.jobs.par_iter().all(|(row, side)| {
+            let Some(listed) = listed.get(row.id.as_str()) else {
+                return false;
+            };
+            let audio = row.audio.as_ref().unwrap_or(&row.motion);
+            listed.split == *side
+                && file_sha256(&row.motion).is_ok_and(|s| s == listed.motion_sha256)
+                && file_sha256(audio).is_ok_and(|s| s == listed.audio_sha256)
+        })
+    })?;
+    let shards_there = previous.shards.iter().all(|s| out.join(&s.path).is_file());
+    Ok((unchanged && shards_there).then_some(previous))
+}
+
+/// Removes every spill under `dir`.
+fn remove_spills(dir: &Path) -> Result<(), BuildError> {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return Ok(());
+    };
+    for entry in entries.flatten() {
+        let path = entry.path();
+        if path.extension().is_some_and(|e| e == "spill") {
+            std::fs::remove_file(&path).map_err(io_error(&path))?;
+        }
+    }
+    Ok(())
+}
+
 /// Removes spills of recordings this build does not hold (left by an
 /// earlier build over other inputs), so `spill/` does not grow.
 fn remove_other_spills(spill_dir: &Path, chosen: &[&(Row, String)]) -> Result<(), BuildError> {
@@ -304,7 +373,7 @@ fn remove_other_spills(spill_dir: &Path, chosen: &[&(Row, String)]) -> Result<()
     let entries = std::fs::read_dir(spill_dir).map_err(io_error(spill_dir))?;
     for entry in entries.flatten() {
         let path = entry.path();
-        if path.extension().is_some_and(|e| e == "parquet") && !keep.contains(&path) {
+        if path.extension().is_some_and(|e| e == "spill") && !keep.contains(&path) {
             std::fs::remove_file(&path).map_err(io_error(&path))?;
         }
     }
@@ -350,6 +419,18 @@ pub fn build(
         .filter(|(row, _)| options.part.is_none_or(|p| p.holds(&row.id)))
         .collect();
     let config = &options.config;
+    if options.part.is_none() {
+        if let Some(previous) = up_to_date(out, &plan, config, options.jobs)? {
+            // Nothing changed since the last build: its shards stand.
+            remove_spills(&spill_dir)?;
+            write_run_json(out, "build", started, options.jobs, 0, plan.jobs.len())?;
+            return Ok(Outcome {
+                build: previous,
+                built: 0,
+                reused: plan.jobs.len(),
+            });
+        }
+    }
     let results: Vec<Result<(RecordingReport, bool), Skipped>> = on_pool(options.jobs, || {
         chosen
             .par_iter()
@@ -418,7 +499,12 @@ pub fn build(
     let build = match options.part {
         // A part stops at its spills; merge packs them.
         Some(_) => summarise(config, plan.models, &spills, skipped, Vec::new()),
-        None => finish(out, config, plan.models, spills, skipped, options.jobs)?,
+        None => {
+            let build = finish(out, config, plan.models, spills, skipped, options.jobs)?;
+            // The shards hold every window now; a rerun checks build.json.
+            remove_spills(&spill_dir)?;
+            build
+        }
     };
     write_run_json(out, "build", started, options.jobs, built, reused)?;
     Ok(Outcome {
@@ -523,6 +609,7 @@ fn finish(
             .map(|(r, path)| Spilled {
                 path: path.clone(),
                 rows: r.funnel.kept,
+                labels: r.labels(),
             })
             .collect();
         let written = on_pool(jobs, || pack::pack(out, split, &of_split, config))??;

@@ -3,27 +3,26 @@
 //! split holds that split's windows [k·R, (k+1)·R); its row groups are cut
 //! at fixed offsets and each is handed to the writer as one batch, so the
 //! bytes depend only on the windows and the config — not on how recordings
-//! were scheduled or spilled — and shards are written in parallel.
+//! were scheduled — and shards are written in parallel.
 
 use std::collections::HashMap;
-use std::fs::File;
 use std::path::{Path, PathBuf};
 
-use arrow::array::RecordBatch;
-use arrow::compute::concat_batches;
-use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::build::config::BuildConfig;
 use crate::build::recording::file_sha256;
-use crate::build::shard::{arrow_schema, ParquetOut, ShardError};
+use crate::build::shard::{batch, ParquetOut, RowLabels, ShardError};
+use crate::build::spill::read_windows;
+use crate::build::window::Window;
 
 /// One recording's windows in its spill.
 #[derive(Clone, Debug)]
 pub struct Spilled {
     pub path: PathBuf,
     pub rows: u64,
+    pub labels: RowLabels,
 }
 
 /// A written shard, as `build.json` lists it.
@@ -130,52 +129,29 @@ fn write_shard(
         ("shard".to_string(), index.to_string()),
     ]);
     let mut out = ParquetOut::create(path, metadata, config.zstd_level)?;
-    let schema = std::sync::Arc::new(arrow_schema());
-    let group = config.row_group_rows;
-    let mut buffered: Vec<RecordBatch> = Vec::new();
-    let mut buffered_rows = 0usize;
-    let flush = |buffered: &mut Vec<RecordBatch>, rows: usize, out: &mut ParquetOut| {
-        let all = concat_batches(&schema, buffered.iter()).expect("spills share the shard schema");
-        let group = all.slice(0, rows);
-        let rest = all.slice(rows, all.num_rows() - rows);
-        buffered.clear();
-        if rest.num_rows() > 0 {
-            buffered.push(rest);
-        }
-        out.write_row_group(&group)
-    };
+    let schema = out.schema();
+    let group = config.row_group_rows as u64;
+    let mut pending: Vec<(&RowLabels, Window)> = Vec::with_capacity(group as usize);
     for piece in pieces {
-        let spill = &piece.spill.path;
-        let parquet = |source| ShardError::Parquet {
-            path: spill.clone(),
-            source,
-        };
-        let file = File::open(spill).map_err(|source| ShardError::Io {
-            path: spill.clone(),
-            source,
-        })?;
-        let reader = ParquetRecordBatchReaderBuilder::try_new(file)
-            .map_err(parquet)?
-            .with_batch_size(group)
-            .with_offset(piece.offset as usize)
-            .with_limit(piece.rows as usize)
-            .build()
-            .map_err(parquet)?;
-        for batch in reader {
-            let batch = batch.map_err(|e| parquet(e.into()))?;
-            // The spill's schema carries its own metadata; the columns match.
-            let batch = RecordBatch::try_new(schema.clone(), batch.columns().to_vec())
-                .map_err(|e| parquet(e.into()))?;
-            buffered_rows += batch.num_rows();
-            buffered.push(batch);
-            while buffered_rows >= group {
-                flush(&mut buffered, group, &mut out)?;
-                buffered_rows -= group;
+        let mut at = piece.offset;
+        let end = piece.offset + piece.rows;
+        while at < end {
+            let take = (group - pending.len() as u64).min(end - at);
+            let windows =
+                read_windows(&piece.spill.path, at, take).map_err(|source| ShardError::Io {
+                    path: piece.spill.path.clone(),
+                    source,
+                })?;
+            pending.extend(windows.into_iter().map(|w| (&piece.spill.labels, w)));
+            at += take;
+            if pending.len() as u64 == group {
+                out.write_row_group(&batch(&schema, &pending))?;
+                pending.clear();
             }
         }
     }
-    if buffered_rows > 0 {
-        flush(&mut buffered, buffered_rows, &mut out)?;
+    if !pending.is_empty() {
+        out.write_row_group(&batch(&schema, &pending))?;
     }
     out.finish()
 }

@@ -1,10 +1,9 @@
 //! One recording of the build: load its motion and audio, cut its windows,
-//! and write them to its spill file (shard schema, one file per recording)
-//! with a report of what happened in the file's metadata. A finished spill
+//! and write them to its spill file ([`spill`]) with a report of what
+//! happened as the file's footer. A finished spill
 //! whose report matches the inputs is reused, which is what makes a killed
 //! build resumable.
 
-use std::collections::HashMap;
 use std::io::Read;
 use std::path::{Path, PathBuf};
 
@@ -13,19 +12,14 @@ use sha2::{Digest, Sha256};
 
 use crate::audio;
 use crate::build::config::BuildConfig;
-use crate::build::shard::{batch, ParquetOut, RowLabels, ShardError};
-use crate::build::window::{cut, Funnel, Window};
+use crate::build::shard::RowLabels;
+use crate::build::spill::{self, SpillWriter};
+use crate::build::window::{cut, Funnel};
 use crate::features::Joints;
 use crate::load;
 use crate::scan::Row;
 use crate::spec::layout::AudioSource;
 use crate::spec::CorpusSpec;
-
-/// The metadata key of a spill's report.
-const REPORT_KEY: &str = "gestadapt.recording";
-
-/// zstd level of the spills: they are read once, by the final pass.
-const SPILL_ZSTD_LEVEL: i32 = 1;
 
 /// What the build made of one recording; the spill's metadata holds it, and
 /// `build.json` lists its parts.
@@ -50,6 +44,16 @@ impl RecordingReport {
     pub fn hours(&self) -> f64 {
         self.frames as f64 / 15.0 / 3600.0
     }
+
+    /// What every shard row of this recording carries.
+    pub fn labels(&self) -> RowLabels {
+        RowLabels {
+            corpus: self.corpus.clone(),
+            recording: self.id.clone(),
+            speaker: self.speaker.clone(),
+            split: self.split.clone(),
+        }
+    }
 }
 
 /// One recording to build: its scan row, split side and spec.
@@ -63,7 +67,7 @@ pub struct Job<'a> {
 pub fn spill_path(dir: &Path, id: &str) -> PathBuf {
     let digest = Sha256::digest(id.as_bytes());
     let name: String = digest[..12].iter().map(|b| format!("{b:02x}")).collect();
-    dir.join(format!("{name}.parquet"))
+    dir.join(format!("{name}.spill"))
 }
 
 /// sha256 of a file, hex.
@@ -150,66 +154,37 @@ pub fn build(
         frames: length as u64,
         funnel: Funnel::default(),
     };
-    let labels = RowLabels {
-        corpus: row.corpus.clone(),
-        recording: row.id.clone(),
-        speaker: row.speaker.clone(),
-        split: job.split.to_string(),
-    };
-    write_spill(&path, &labels, &timeline, &audio_16k, config, &mut report)
-        .map_err(|e| shorten(e.to_string()))?;
+    write_spill(&path, &timeline, &audio_16k, config, &mut report)
+        .map_err(|e| shorten(format!("{}: {e}", path.display())))?;
     Ok((report, false))
 }
 
-/// Cuts the windows and writes them in row groups of the configured size;
-/// the report, with its funnel, goes into the footer.
+/// Cuts the windows into the spill; the report, with its funnel, is the
+/// spill's footer.
 fn write_spill(
     path: &Path,
-    labels: &RowLabels,
     timeline: &[Option<Joints>],
     audio_16k: &[f32],
     config: &BuildConfig,
     report: &mut RecordingReport,
-) -> Result<(), ShardError> {
-    // The funnel is known only after cutting, and the footer is written
-    // last: the report is set just before finishing.
-    let mut out = ParquetOut::create(path, HashMap::new(), SPILL_ZSTD_LEVEL)?;
-    let schema = out.schema();
-    let mut pending: Vec<Window> = Vec::with_capacity(config.row_group_rows);
+) -> std::io::Result<()> {
+    let mut out = SpillWriter::create(path)?;
     let mut failed = None;
     let funnel = cut(timeline, audio_16k, config, |window| {
-        pending.push(window);
-        if pending.len() == config.row_group_rows {
-            if failed.is_none() {
-                failed = out.write_row_group(&batch(&schema, labels, &pending)).err();
-            }
-            pending.clear();
+        if failed.is_none() {
+            failed = out.push(&window).err();
         }
     });
     if let Some(e) = failed {
         return Err(e);
     }
-    if !pending.is_empty() {
-        out.write_row_group(&batch(&schema, labels, &pending))?;
-    }
     report.funnel = funnel;
-    let text = serde_json::to_string(report).expect("a report serialises");
-    out.set_metadata(REPORT_KEY, text);
-    out.finish()
+    out.finish(&serde_json::to_string(report).expect("a report serialises"))
 }
 
 /// The report of a finished spill, if `path` is one.
 pub fn read_report(path: &Path) -> Option<RecordingReport> {
-    let file = std::fs::File::open(path).ok()?;
-    let reader = parquet::file::reader::SerializedFileReader::new(file).ok()?;
-    use parquet::file::reader::FileReader;
-    let metadata = reader.metadata().file_metadata().key_value_metadata()?;
-    let text = metadata
-        .iter()
-        .find(|kv| kv.key == REPORT_KEY)?
-        .value
-        .as_ref()?;
-    serde_json::from_str(text).ok()
+    serde_json::from_str(&spill::read_footer(path)?).ok()
 }
 
 /// Replaces each of `paths` in `message` by its file name.

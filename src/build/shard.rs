@@ -1,6 +1,5 @@
 //! The shard format (`schemas/shard.json`): one Parquet row per window,
-//! self-contained for training, and the writer both the per-recording
-//! spills and the final shards use.
+//! self-contained for training, and its atomic writer.
 //!
 //! Columns: `corpus`, `recording`, `speaker`, `split` (utf8), `start_frame`
 //! (int32), `motion` FixedSizeList<f32, 34·123> (frame-major), `wrists`
@@ -19,7 +18,8 @@ use arrow::array::{
 use arrow::datatypes::{DataType, Field, Schema, SchemaRef};
 use parquet::arrow::ArrowWriter;
 use parquet::basic::{Compression, ZstdLevel};
-use parquet::file::properties::WriterProperties;
+use parquet::file::properties::{EnabledStatistics, WriterProperties};
+use parquet::schema::types::ColumnPath;
 use tempfile::NamedTempFile;
 
 use crate::build::window::{Window, AUDIO_SAMPLES, HISTORY, STORED, TARGET};
@@ -30,6 +30,9 @@ pub const SCHEMA_VERSION: &str = "gestadapt.shard/1";
 
 /// A shard or spill that cannot be written or read.
 pub type ShardError = crate::parquet_file::ParquetFileError;
+
+/// The scalar columns readers filter on.
+const LABEL_COLUMNS: [&str; 5] = ["corpus", "recording", "speaker", "split", "start_frame"];
 
 fn list_field(name: &str, item: DataType, size: usize) -> Field {
     let item = Field::new("item", item, false);
@@ -90,25 +93,30 @@ pub struct RowLabels {
     pub split: String,
 }
 
-/// A record batch of `windows`, all of one recording.
-pub fn batch(schema: &SchemaRef, labels: &RowLabels, windows: &[Window]) -> RecordBatch {
-    let n = windows.len();
-    let text = |s: &str| -> ArrayRef { Arc::new(StringArray::from(vec![s; n])) };
-    let gather = |f: &dyn Fn(&Window) -> &[f32]| -> Vec<f32> {
-        windows.iter().flat_map(|w| f(w).iter().copied()).collect()
+/// A record batch of `rows`, each a window with its recording's labels.
+pub fn batch(schema: &SchemaRef, rows: &[(&RowLabels, Window)]) -> RecordBatch {
+    let text = |f: &dyn Fn(&RowLabels) -> &str| -> ArrayRef {
+        Arc::new(StringArray::from_iter_values(
+            rows.iter().map(|(l, _)| f(l)),
+        ))
     };
-    let audio: Vec<i16> = windows
+    let gather = |f: &dyn Fn(&Window) -> &[f32]| -> Vec<f32> {
+        rows.iter()
+            .flat_map(|(_, w)| f(w).iter().copied())
+            .collect()
+    };
+    let audio: Vec<i16> = rows
         .iter()
-        .flat_map(|w| w.audio.iter().copied())
+        .flat_map(|(_, w)| w.audio.iter().copied())
         .collect();
     let item = Arc::new(Field::new("item", DataType::Int16, false));
     let columns: Vec<ArrayRef> = vec![
-        text(&labels.corpus),
-        text(&labels.recording),
-        text(&labels.speaker),
-        text(&labels.split),
+        text(&|l| &l.corpus),
+        text(&|l| &l.recording),
+        text(&|l| &l.speaker),
+        text(&|l| &l.split),
         Arc::new(Int32Array::from_iter_values(
-            windows.iter().map(|w| w.start_frame as i32),
+            rows.iter().map(|(_, w)| w.start_frame as i32),
         )),
         f32_list(gather(&|w| &w.motion), STORED * FEATURE_DIM),
         f32_list(gather(&|w| &w.wrists), STORED * 6),
@@ -148,12 +156,22 @@ impl ParquetOut {
         };
         let mut schema = arrow_schema();
         schema.metadata.extend(metadata);
-        let props = WriterProperties::builder()
+        // The arrays are motion and audio samples: dictionary encoding and
+        // min/max statistics only cost time there (18 % and 2 % of a build,
+        // measured), so they are kept for the label columns alone.
+        let mut props = WriterProperties::builder()
             .set_compression(Compression::ZSTD(
                 ZstdLevel::try_new(level).map_err(|source| parquet_error(path, source))?,
             ))
-            .set_created_by(format!("gestadapt {}", env!("CARGO_PKG_VERSION")))
-            .build();
+            .set_dictionary_enabled(false)
+            .set_statistics_enabled(EnabledStatistics::None)
+            .set_created_by(format!("gestadapt {}", env!("CARGO_PKG_VERSION")));
+        for column in LABEL_COLUMNS {
+            props = props
+                .set_column_dictionary_enabled(ColumnPath::from(column), true)
+                .set_column_statistics_enabled(ColumnPath::from(column), EnabledStatistics::Chunk);
+        }
+        let props = props.build();
         let temp = crate::atomic::temp_beside(path).map_err(io)?;
         let file = temp.as_file().try_clone().map_err(io)?;
         let schema = Arc::new(schema);

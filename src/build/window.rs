@@ -260,9 +260,8 @@ fn window(
         wrists: decoded[..STORED]
             .iter()
             .flat_map(|j| {
-                [LEFT_WRIST, RIGHT_WRIST]
-                    .into_iter()
-                    .flat_map(move |w| j[w].iter().map(|&v| v as f32).collect::<Vec<_>>())
+                let (l, r) = (j[LEFT_WRIST], j[RIGHT_WRIST]);
+                [l.x, l.y, l.z, r.x, r.y, r.z].map(|v| v as f32)
             })
             .collect(),
         envelope: to_arm_lengths(&envelope),

@@ -302,7 +302,7 @@ pub(super) fn load(path: &Path, spec: &CorpusSpec, fps: Option<f64>) -> Result<T
         path,
         arrays: read_arrays(path, spec.format)?,
     };
-    let model = SmplxModel::load(&smplx.model).map_err(|source| LoadError::Model {
+    let model = SmplxModel::load_shared(&smplx.model).map_err(|source| LoadError::Model {
         corpus: spec.name.clone(),
         source: Box::new(source),
     })?;
