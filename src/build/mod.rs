@@ -431,36 +431,45 @@ pub fn build(
             });
         }
     }
-    let results: Vec<Result<(RecordingReport, bool), Skipped>> = on_pool(options.jobs, || {
-        chosen
-            .par_iter()
-            .map(|(row, side)| {
-                let spec = &plan.specs[&row.corpus];
-                let job = recording::Job {
-                    row,
-                    split: side,
-                    spec,
-                };
-                let stamp = stamp(config, plan.models.get(&row.corpus));
-                let result = recording::build(&job, &spill_dir, config, &stamp);
-                let bytes = row.motion_bytes.unwrap_or(0) + row.audio_bytes.unwrap_or(0);
-                let windows = result.as_ref().map_or(0, |(r, _)| r.funnel.kept);
-                progress(&Finished {
-                    input_bytes: bytes,
-                    windows,
-                });
-                result.map_err(|reason| Skipped {
-                    id: row.id.clone(),
-                    corpus: row.corpus.clone(),
-                    reason,
+    // Largest recordings first, so no thread is left with a big one at the
+    // end; the results go back into id order below.
+    let mut order: Vec<usize> = (0..chosen.len()).collect();
+    order.sort_by_key(|&i| std::cmp::Reverse(chosen[i].0.motion_bytes.unwrap_or(0)));
+    let mut results: Vec<(usize, Result<(RecordingReport, bool), Skipped>)> =
+        on_pool(options.jobs, || {
+            order
+                .par_iter()
+                .with_max_len(1)
+                .map(|&i| {
+                    let (row, side) = chosen[i];
+                    let spec = &plan.specs[&row.corpus];
+                    let job = recording::Job {
+                        row,
+                        split: side,
+                        spec,
+                    };
+                    let stamp = stamp(config, plan.models.get(&row.corpus));
+                    let result = recording::build(&job, &spill_dir, config, &stamp);
+                    let bytes = row.motion_bytes.unwrap_or(0) + row.audio_bytes.unwrap_or(0);
+                    let windows = result.as_ref().map_or(0, |(r, _)| r.funnel.kept);
+                    progress(&Finished {
+                        input_bytes: bytes,
+                        windows,
+                    });
+                    let result = result.map_err(|reason| Skipped {
+                        id: row.id.clone(),
+                        corpus: row.corpus.clone(),
+                        reason,
+                    });
+                    (i, result)
                 })
-            })
-            .collect()
-    })?;
+                .collect()
+        })?;
+    results.sort_by_key(|(i, _)| *i);
     let mut reports = Vec::new();
     let mut skipped = plan.scan_skipped.clone();
     let (mut built, mut reused) = (0, 0);
-    for result in results {
+    for (_, result) in results {
         match result {
             Ok((report, was_reused)) => {
                 if was_reused {
