@@ -75,6 +75,10 @@ pub struct Skipped {
     pub reason: String,
 }
 
+/// A recording's report (and whether its spill was reused), or why it was
+/// skipped.
+type RecordingResult = Result<(RecordingReport, bool), Skipped>;
+
 /// `--part I/N`: the I-th of N deterministic subsets (1-based).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Part {
@@ -435,36 +439,35 @@ pub fn build(
     // end; the results go back into id order below.
     let mut order: Vec<usize> = (0..chosen.len()).collect();
     order.sort_by_key(|&i| std::cmp::Reverse(chosen[i].0.motion_bytes.unwrap_or(0)));
-    let mut results: Vec<(usize, Result<(RecordingReport, bool), Skipped>)> =
-        on_pool(options.jobs, || {
-            order
-                .par_iter()
-                .with_max_len(1)
-                .map(|&i| {
-                    let (row, side) = chosen[i];
-                    let spec = &plan.specs[&row.corpus];
-                    let job = recording::Job {
-                        row,
-                        split: side,
-                        spec,
-                    };
-                    let stamp = stamp(config, plan.models.get(&row.corpus));
-                    let result = recording::build(&job, &spill_dir, config, &stamp);
-                    let bytes = row.motion_bytes.unwrap_or(0) + row.audio_bytes.unwrap_or(0);
-                    let windows = result.as_ref().map_or(0, |(r, _)| r.funnel.kept);
-                    progress(&Finished {
-                        input_bytes: bytes,
-                        windows,
-                    });
-                    let result = result.map_err(|reason| Skipped {
-                        id: row.id.clone(),
-                        corpus: row.corpus.clone(),
-                        reason,
-                    });
-                    (i, result)
-                })
-                .collect()
-        })?;
+    let mut results: Vec<(usize, RecordingResult)> = on_pool(options.jobs, || {
+        order
+            .par_iter()
+            .with_max_len(1)
+            .map(|&i| {
+                let (row, side) = chosen[i];
+                let spec = &plan.specs[&row.corpus];
+                let job = recording::Job {
+                    row,
+                    split: side,
+                    spec,
+                };
+                let stamp = stamp(config, plan.models.get(&row.corpus));
+                let result = recording::build(&job, &spill_dir, config, &stamp);
+                let bytes = row.motion_bytes.unwrap_or(0) + row.audio_bytes.unwrap_or(0);
+                let windows = result.as_ref().map_or(0, |(r, _)| r.funnel.kept);
+                progress(&Finished {
+                    input_bytes: bytes,
+                    windows,
+                });
+                let result = result.map_err(|reason| Skipped {
+                    id: row.id.clone(),
+                    corpus: row.corpus.clone(),
+                    reason,
+                });
+                (i, result)
+            })
+            .collect()
+    })?;
     results.sort_by_key(|(i, _)| *i);
     let mut reports = Vec::new();
     let mut skipped = plan.scan_skipped.clone();
