@@ -462,6 +462,7 @@ print(json.dumps({
     "rows": t.num_rows,
     "types": {f.name: str(f.type) for f in t.schema},
     "schema": m["gestadapt.schema"], "motion_shape": m["motion_shape"], "audio_shape": m["audio_shape"],
+    "config_sha256": m["build_config_sha256"], "split": m["split"],
     "sha256": hashlib.sha256(open(path, 'rb').read()).hexdigest(),
     "row_groups": pq.ParquetFile(path).metadata.num_row_groups,
 }))
@@ -475,6 +476,8 @@ print(json.dumps({
     assert_eq!(v["rows"].as_u64(), Some(first.rows));
     assert_eq!(v["sha256"].as_str(), Some(first.sha256.as_str()));
     assert_eq!(v["schema"], "gestadapt.shard/1");
+    assert_eq!(v["config_sha256"].as_str().map(str::len), Some(64));
+    assert_eq!(v["split"].as_str(), Some(split_name));
     assert_eq!(v["motion_shape"], "[34, 123]");
     assert_eq!(v["audio_shape"], "[36266]");
     assert_eq!(

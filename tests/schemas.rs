@@ -237,7 +237,12 @@ fn shard_schema_matches_the_writer() {
             "description": "one Parquet row per window (zstd; row groups of row_group_rows windows); train/shard-NNNNN.parquet and test/shard-NNNNN.parquet under the build directory, listed with rows and sha256 in build.json; shard k of a split holds that split's windows [k*R, (k+1)*R) in recording-id order, R = shard_mb*1e6/90128",
             "columns": columns,
             "metadata": metadata,
-            "file_metadata_also": {"split": "train or test", "shard": "k"},
+            "file_metadata_also": {
+                "split": "train or test",
+                "shard": "k",
+                "gestadapt.version": "the writer's version",
+                "build_config_sha256": "sha256 of the build config as build.json holds it (compact JSON)",
+            },
         }),
     );
 }

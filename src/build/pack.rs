@@ -10,6 +10,7 @@ use std::path::{Path, PathBuf};
 
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
+use sha2::Digest;
 
 use crate::build::config::BuildConfig;
 use crate::build::recording::file_sha256;
@@ -124,9 +125,18 @@ fn write_shard(
     pieces: &[Piece],
     config: &BuildConfig,
 ) -> Result<(), ShardError> {
+    let config_json = serde_json::to_string(config).expect("a config serialises");
     let metadata = HashMap::from([
         ("split".to_string(), split.to_string()),
         ("shard".to_string(), index.to_string()),
+        (
+            "gestadapt.version".to_string(),
+            env!("CARGO_PKG_VERSION").to_string(),
+        ),
+        (
+            "build_config_sha256".to_string(),
+            crate::build::recording::hex(&sha2::Sha256::digest(config_json.as_bytes())),
+        ),
     ]);
     let mut out = ParquetOut::create(path, metadata, config.zstd_level)?;
     let schema = out.schema();
