@@ -353,28 +353,13 @@ fn up_to_date(
     Ok((unchanged && shards_there).then_some(previous))
 }
 
-/// Removes every spill under `dir`.
-fn remove_spills(dir: &Path) -> Result<(), BuildError> {
+/// Removes the spills under `dir` that are not in `keep`: all of them once
+/// the shards are written, or those of recordings this build does not hold
+/// (left by an earlier build over other inputs), so `spill/` does not grow.
+fn remove_spills(dir: &Path, keep: &BTreeSet<PathBuf>) -> Result<(), BuildError> {
     let Ok(entries) = std::fs::read_dir(dir) else {
         return Ok(());
     };
-    for entry in entries.flatten() {
-        let path = entry.path();
-        if path.extension().is_some_and(|e| e == "spill") {
-            std::fs::remove_file(&path).map_err(io_error(&path))?;
-        }
-    }
-    Ok(())
-}
-
-/// Removes spills of recordings this build does not hold (left by an
-/// earlier build over other inputs), so `spill/` does not grow.
-fn remove_other_spills(spill_dir: &Path, chosen: &[&(Row, String)]) -> Result<(), BuildError> {
-    let keep: BTreeSet<PathBuf> = chosen
-        .iter()
-        .map(|(row, _)| recording::spill_path(spill_dir, &row.id))
-        .collect();
-    let entries = std::fs::read_dir(spill_dir).map_err(io_error(spill_dir))?;
     for entry in entries.flatten() {
         let path = entry.path();
         if path.extension().is_some_and(|e| e == "spill") && !keep.contains(&path) {
@@ -426,7 +411,7 @@ pub fn build(
     if options.part.is_none() {
         if let Some(previous) = up_to_date(out, &plan, config, options.jobs)? {
             // Nothing changed since the last build: its shards stand.
-            remove_spills(&spill_dir)?;
+            remove_spills(&spill_dir, &BTreeSet::new())?;
             write_run_json(out, "build", started, options.jobs, 0, plan.jobs.len())?;
             return Ok(Outcome {
                 build: previous,
@@ -486,7 +471,11 @@ pub fn build(
         }
     }
 
-    remove_other_spills(&spill_dir, &chosen)?;
+    let keep = chosen
+        .iter()
+        .map(|(row, _)| recording::spill_path(&spill_dir, &row.id))
+        .collect();
+    remove_spills(&spill_dir, &keep)?;
 
     if let Some(part) = options.part {
         let json = PartJson {
@@ -514,7 +503,7 @@ pub fn build(
         None => {
             let build = finish(out, config, plan.models, spills, skipped, options.jobs)?;
             // The shards hold every window now; a rerun checks build.json.
-            remove_spills(&spill_dir)?;
+            remove_spills(&spill_dir, &BTreeSet::new())?;
             build
         }
     };
@@ -613,9 +602,8 @@ fn finish(
     skipped: Vec<Skipped>,
     jobs: Option<usize>,
 ) -> Result<BuildJson, BuildError> {
-    let mut shards = Vec::new();
-    for split in ["test", "train"] {
-        let of_split: Vec<Spilled> = spills
+    let of_split = |split: &str| -> Vec<Spilled> {
+        spills
             .iter()
             .filter(|(r, _)| r.split == split)
             .map(|(r, path)| Spilled {
@@ -623,10 +611,14 @@ fn finish(
                 rows: r.funnel.kept,
                 labels: r.labels(),
             })
-            .collect();
-        let written = on_pool(jobs, || pack::pack(out, split, &of_split, config))??;
-        shards.extend(written);
-    }
+            .collect()
+    };
+    let (test, train) = (of_split("test"), of_split("train"));
+    let shards = on_pool(jobs, || -> Result<Vec<ShardEntry>, shard::ShardError> {
+        let mut shards = pack::pack(out, "test", &test, config)?;
+        shards.extend(pack::pack(out, "train", &train, config)?);
+        Ok(shards)
+    })??;
     let build = summarise(config, models, &spills, skipped, shards);
     write_json(&out.join("build.json"), &build)?;
     Ok(build)
