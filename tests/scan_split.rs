@@ -5,6 +5,7 @@
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
+use std::process::Command;
 
 use gestadapt::audio::{write_wav, SampleFormat};
 use gestadapt::scan::{Row, Status};
@@ -596,10 +597,19 @@ fn demo_runs_every_stage_then_reuses_what_is_done() {
         "{first}"
     );
     let build = std::fs::read(out.join("build/build.json")).unwrap();
+    // It ends with the report, and says where it is.
+    let report = out.join("report/report.md");
+    assert!(
+        first.contains(&format!("stats  made   {}", report.display())),
+        "{first}"
+    );
+    assert!(std::fs::read_to_string(&report)
+        .unwrap()
+        .contains("**Integrity: OK.**"));
 
     let second = run(&[]);
     assert!(!second.contains("made"), "{second}");
-    assert_eq!(second.matches("reused").count(), 10);
+    assert_eq!(second.matches("reused").count(), 11);
     assert!(second.contains("candidates"), "the funnel again: {second}");
 
     // A lost scan table is remade, and the split and build after it.
@@ -615,7 +625,47 @@ fn demo_runs_every_stage_then_reuses_what_is_done() {
     assert_eq!(std::fs::read(out.join("build/build.json")).unwrap(), build);
 
     let fresh = run(&["--fresh"]);
-    assert_eq!(fresh.matches("made").count(), 10, "{fresh}");
+    assert_eq!(fresh.matches("made").count(), 11, "{fresh}");
+
+    // Another split seed redoes the split, build and report; compare sees
+    // the moved recordings and nothing of the config.
+    let seeded = run(&["--seed", "7"]);
+    assert_eq!(seeded.matches("made").count(), 3, "{seeded}");
+    let other = dir.path().join("other");
+    std::fs::create_dir_all(&other).unwrap();
+    let copy = Command::new("cp")
+        .args([
+            "-r",
+            path_str(&out.join("build")),
+            path_str(&other.join("build")),
+        ])
+        .status()
+        .unwrap();
+    assert!(copy.success());
+    let again = run(&["--seed", "1"]);
+    assert_eq!(again.matches("made").count(), 3, "{again}");
+    let o = gestadapt(&[
+        "compare",
+        path_str(&out.join("build")),
+        path_str(&other.join("build")),
+        "--json",
+    ]);
+    assert!(o.status.success());
+    let c: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let sections: std::collections::BTreeSet<&str> = c["differences"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|d| d["section"].as_str().unwrap())
+        .collect();
+    assert!(
+        sections.contains("inputs") && sections.contains("funnel"),
+        "{c}"
+    );
+    assert!(
+        !sections.contains("config") && !sections.contains("build"),
+        "{c}"
+    );
 }
 
 #[test]

@@ -14,6 +14,7 @@ mod samples;
 mod scan_split;
 mod schemas;
 mod smplx_corpora;
+mod stats;
 mod synthetic;
 mod ted;
 mod trinity;

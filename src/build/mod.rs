@@ -30,7 +30,7 @@ use crate::scan::{Row, Status};
 use crate::spec::CorpusSpec;
 use crate::split::SplitRow;
 use config::BuildConfig;
-use pack::{ShardEntry, Spilled};
+use pack::ShardEntry;
 use recording::{file_sha256, RecordingReport};
 use window::Funnel;
 
@@ -499,7 +499,10 @@ pub fn build(
         .collect();
     let build = match options.part {
         // A part stops at its spills; merge packs them.
-        Some(_) => summarise(config, plan.models, &spills, skipped, Vec::new()),
+        Some(_) => {
+            let reports: Vec<RecordingReport> = spills.iter().map(|(r, _)| r.clone()).collect();
+            summarise(config, plan.models, &reports, skipped, Vec::new())
+        }
         None => {
             let build = finish(out, config, plan.models, spills, skipped, options.jobs)?;
             // The shards hold every window now; a rerun checks build.json.
@@ -602,24 +605,45 @@ fn finish(
     skipped: Vec<Skipped>,
     jobs: Option<usize>,
 ) -> Result<BuildJson, BuildError> {
-    let of_split = |split: &str| -> Vec<Spilled> {
-        spills
-            .iter()
-            .filter(|(r, _)| r.split == split)
-            .map(|(r, path)| Spilled {
-                path: path.clone(),
-                rows: r.funnel.kept,
-                labels: r.labels(),
-            })
-            .collect()
+    let paths: BTreeMap<String, PathBuf> = spills
+        .iter()
+        .map(|(r, path)| (r.id.clone(), path.clone()))
+        .collect();
+    let read = |report: &RecordingReport, offset: u64, rows: u64| {
+        let path = &paths[&report.id];
+        spill::read_windows(path, offset, rows)
+            .map_err(|e| std::io::Error::new(e.kind(), format!("{}: {e}", path.display())))
+    };
+    let reports = spills.into_iter().map(|(r, _)| r).collect();
+    assemble(out, config, models, reports, skipped, &read, jobs)
+}
+
+/// Writes a finished build into `out` from recordings whose windows are
+/// already cut: packs each split's windows (recordings in id order) into
+/// shards and writes `build.json`. The build uses it over its spills; tools
+/// and tests that make windows without native recordings (constructed
+/// builds, the stats benchmark) call it with their own `windows`.
+pub fn assemble(
+    out: &Path,
+    config: &BuildConfig,
+    models: BTreeMap<String, String>,
+    mut reports: Vec<RecordingReport>,
+    skipped: Vec<Skipped>,
+    windows: pack::WindowSource,
+    jobs: Option<usize>,
+) -> Result<BuildJson, BuildError> {
+    config.validate().map_err(BuildError::Inputs)?;
+    reports.sort_by(|a, b| a.id.cmp(&b.id));
+    let of_split = |split: &str| -> Vec<&RecordingReport> {
+        reports.iter().filter(|r| r.split == split).collect()
     };
     let (test, train) = (of_split("test"), of_split("train"));
     let shards = on_pool(jobs, || -> Result<Vec<ShardEntry>, shard::ShardError> {
-        let mut shards = pack::pack(out, "test", &test, config)?;
-        shards.extend(pack::pack(out, "train", &train, config)?);
+        let mut shards = pack::pack(out, "test", &test, windows, config)?;
+        shards.extend(pack::pack(out, "train", &train, windows, config)?);
         Ok(shards)
     })??;
-    let build = summarise(config, models, &spills, skipped, shards);
+    let build = summarise(config, models, &reports, skipped, shards);
     write_json(&out.join("build.json"), &build)?;
     Ok(build)
 }
@@ -627,14 +651,14 @@ fn finish(
 fn summarise(
     config: &BuildConfig,
     models: BTreeMap<String, String>,
-    spills: &[(RecordingReport, PathBuf)],
+    reports: &[RecordingReport],
     mut skipped: Vec<Skipped>,
     shards: Vec<ShardEntry>,
 ) -> BuildJson {
     skipped.sort();
     let mut corpora: BTreeMap<String, CorpusSummary> = BTreeMap::new();
     let mut total = CorpusSummary::default();
-    for (report, _) in spills {
+    for report in reports {
         for summary in [
             corpora.entry(report.corpus.clone()).or_default(),
             &mut total,
@@ -664,9 +688,9 @@ fn summarise(
         config: config.clone(),
         inputs: Inputs {
             models,
-            recordings: spills
+            recordings: reports
                 .iter()
-                .map(|(r, _)| InputRecording {
+                .map(|r| InputRecording {
                     id: r.id.clone(),
                     split: r.split.clone(),
                     motion_sha256: r.motion_sha256.clone(),

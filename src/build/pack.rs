@@ -3,7 +3,9 @@
 //! split holds that split's windows [k·R, (k+1)·R); its row groups are cut
 //! at fixed offsets and each is handed to the writer as one batch, so the
 //! bytes depend only on the windows and the config — not on how recordings
-//! were scheduled — and shards are written in parallel.
+//! were scheduled — and shards are written in parallel. Windows come from a
+//! [`WindowSource`]: the build's spills, or windows made without native
+//! recordings (constructed test builds, the stats benchmark).
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -13,17 +15,20 @@ use serde::{Deserialize, Serialize};
 use sha2::Digest;
 
 use crate::build::config::BuildConfig;
-use crate::build::recording::file_sha256;
+use crate::build::recording::{file_sha256, RecordingReport};
 use crate::build::shard::{batch, ParquetOut, RowLabels, ShardError};
-use crate::build::spill::read_windows;
 use crate::build::window::Window;
 
-/// One recording's windows in its spill.
-#[derive(Clone, Debug)]
-pub struct Spilled {
-    pub path: PathBuf,
-    pub rows: u64,
-    pub labels: RowLabels,
+/// Windows [offset, offset + rows) of a recording (its report's
+/// `funnel.kept` windows, in start-frame order), from any thread.
+pub type WindowSource<'a> =
+    &'a (dyn Fn(&RecordingReport, u64, u64) -> std::io::Result<Vec<Window>> + Sync);
+
+/// One recording's windows, with what its rows carry.
+struct Spilled<'a> {
+    report: &'a RecordingReport,
+    rows: u64,
+    labels: RowLabels,
 }
 
 /// A written shard, as `build.json` lists it.
@@ -35,15 +40,15 @@ pub struct ShardEntry {
     pub sha256: String,
 }
 
-/// A run of rows of one spill.
+/// A run of rows of one recording.
 struct Piece<'a> {
-    spill: &'a Spilled,
+    spill: &'a Spilled<'a>,
     offset: u64,
     rows: u64,
 }
 
 /// The pieces of `spills` (concatenated) covering rows [start, end).
-fn pieces(spills: &[Spilled], start: u64, end: u64) -> Vec<Piece<'_>> {
+fn pieces<'a>(spills: &'a [Spilled<'a>], start: u64, end: u64) -> Vec<Piece<'a>> {
     let mut out = Vec::new();
     let mut at = 0u64;
     for spill in spills {
@@ -63,14 +68,24 @@ fn pieces(spills: &[Spilled], start: u64, end: u64) -> Vec<Piece<'_>> {
     out
 }
 
-/// Writes `dir/<split>/shard-NNNNN.parquet` from `spills` (in order) and
-/// returns the shards; stale shards of an earlier build are removed.
+/// Writes `dir/<split>/shard-NNNNN.parquet` from the windows of `reports`
+/// (in order) and returns the shards; stale shards of an earlier build are
+/// removed.
 pub fn pack(
     dir: &Path,
     split: &str,
-    spills: &[Spilled],
+    reports: &[&RecordingReport],
+    windows: WindowSource,
     config: &BuildConfig,
 ) -> Result<Vec<ShardEntry>, ShardError> {
+    let spills: Vec<Spilled> = reports
+        .iter()
+        .map(|&report| Spilled {
+            report,
+            rows: report.funnel.kept,
+            labels: report.labels(),
+        })
+        .collect();
     let split_dir = dir.join(split);
     std::fs::create_dir_all(&split_dir).map_err(|source| ShardError::Io {
         path: split_dir.clone(),
@@ -88,7 +103,8 @@ pub fn pack(
         .map(|k| {
             let (start, end) = (k * per_shard, ((k + 1) * per_shard).min(total));
             let path = split_dir.join(&names[k as usize]);
-            write_shard(&path, split, k, &pieces(spills, start, end), config)?;
+            let pieces = pieces(&spills, start, end);
+            write_shard(&path, split, k, &pieces, windows, config)?;
             let sha256 = file_sha256(&path).map_err(|source| ShardError::Io {
                 path: path.clone(),
                 source,
@@ -123,6 +139,7 @@ fn write_shard(
     split: &str,
     index: u64,
     pieces: &[Piece],
+    windows: WindowSource,
     config: &BuildConfig,
 ) -> Result<(), ShardError> {
     let config_json = serde_json::to_string(config).expect("a config serialises");
@@ -147,12 +164,20 @@ fn write_shard(
         let end = piece.offset + piece.rows;
         while at < end {
             let take = (group - pending.len() as u64).min(end - at);
-            let windows =
-                read_windows(&piece.spill.path, at, take).map_err(|source| ShardError::Io {
-                    path: piece.spill.path.clone(),
-                    source,
-                })?;
-            pending.extend(windows.into_iter().map(|w| (&piece.spill.labels, w)));
+            let read = windows(piece.spill.report, at, take).map_err(|source| ShardError::Io {
+                path: PathBuf::from(&piece.spill.report.id),
+                source,
+            })?;
+            if read.len() as u64 != take {
+                return Err(ShardError::Io {
+                    path: PathBuf::from(&piece.spill.report.id),
+                    source: std::io::Error::other(format!(
+                        "asked for {take} windows from {at}, got {}",
+                        read.len()
+                    )),
+                });
+            }
+            pending.extend(read.into_iter().map(|w| (&piece.spill.labels, w)));
             at += take;
             if pending.len() as u64 == group {
                 out.write_row_group(&batch(&schema, &pending))?;

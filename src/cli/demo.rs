@@ -1,5 +1,5 @@
 //! `gestadapt demo [--out DIR]`: the whole pipeline on synthetic corpora,
-//! stage by stage (synth → scan → split → build so far), printing where each output
+//! stage by stage (synth → scan → split → build → stats so far), printing where each output
 //! went. A stage whose output exists and is newer than its inputs is reused,
 //! so a rerun over the same DIR only redoes what is missing or stale.
 
@@ -30,6 +30,10 @@ pub struct DemoArgs {
     /// Redo every stage, even where its output is up to date.
     #[arg(long)]
     fresh: bool,
+    /// Seed of the train/test split (the synthetic corpora are always the
+    /// same), e.g. to compare two demo builds with `gestadapt compare`.
+    #[arg(long, value_name = "S", default_value_t = SplitConfig::default().seed)]
+    seed: u64,
 }
 
 /// What a stage did.
@@ -118,11 +122,17 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
     }
 
     let split_table = out.join("split.csv");
-    let done = if !args.fresh && up_to_date(&split_table, &scans) {
+    // The split's settings, so another --seed redoes the split.
+    let split_stamp_path = out.join("split.json");
+    let split_stamp =
+        serde_json::json!({"seed": args.seed, "test_fraction": DEMO_TEST_FRACTION}).to_string();
+    let same_split = std::fs::read_to_string(&split_stamp_path).is_ok_and(|s| s == split_stamp);
+    let done = if !args.fresh && same_split && up_to_date(&split_table, &scans) {
         Done::Reused
     } else {
         let config = SplitConfig {
             test_fraction: DEMO_TEST_FRACTION,
+            seed: args.seed,
             ..SplitConfig::default()
         };
         let split = super::split::split(&scans, &config)?;
@@ -131,6 +141,8 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
             log::warn!("{warning}");
         }
         super::split::print_summary(&split.corpora, &split_table);
+        gestadapt::atomic::write(&split_stamp_path, split_stamp.as_bytes())
+            .with_context(|| format!("writing {}", split_stamp_path.display()))?;
         Done::Made
     };
     println!("split  {} {}", done.word(), split_table.display());
@@ -163,6 +175,24 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
         build_dir.display(),
         build.shards.len(),
         build.total.windows
+    );
+
+    let report_dir = out.join("report");
+    let report_json = report_dir.join("report.json");
+    let done = if !args.fresh && up_to_date(&report_json, &[build_json.clone()]) {
+        Done::Reused
+    } else {
+        let report = super::stats::write_report(&build_dir, &report_dir, None)?;
+        let problems = report.integrity.problems();
+        if problems > 0 {
+            return Err(super::stats::IntegrityFailure(problems).into());
+        }
+        Done::Made
+    };
+    println!(
+        "stats  {} {}",
+        done.word(),
+        report_dir.join("report.md").display()
     );
     Ok(())
 }

@@ -8,6 +8,7 @@ mod demo;
 mod inspect;
 mod scan;
 mod split;
+mod stats;
 mod synth;
 
 use std::path::PathBuf;
@@ -68,6 +69,13 @@ enum Command {
     Build(build::BuildArgs),
     /// Pack the parts of a `build --part I/N` run into one build.
     Merge(build::MergeArgs),
+    /// Report on a build's shards: the funnel, per-corpus tables, the
+    /// paper's Fig. 2 views, the cross-recording envelope analysis, and
+    /// integrity checks (exit 1 when one fails).
+    Stats(stats::StatsArgs),
+    /// Show what differs between two builds: config, inputs, funnel, shard
+    /// checksums and per-corpus statistics.
+    Compare(stats::CompareArgs),
     /// Run the pipeline on synthetic corpora it writes first (synth, scan,
     /// split, build), reusing what an earlier run over the same directory made.
     Demo(demo::DemoArgs),
@@ -177,6 +185,8 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Split(args) => split::run(args),
         Command::Build(args) => build::run(args),
         Command::Merge(args) => build::run_merge(args),
+        Command::Stats(args) => stats::run(args),
+        Command::Compare(args) => stats::run_compare(args),
         Command::Demo(args) => demo::run(args),
     }?;
     Ok(ExitCode::SUCCESS)
