@@ -11,7 +11,7 @@ use serde_json::Value;
 
 use crate::build::BuildJson;
 use crate::stats::tables::{self, Columns, Quantiles};
-use crate::stats::{read, read_build_json, StatsError, ENVELOPE_NAMES};
+use crate::stats::{read, read_build_json, StatsError};
 
 /// One difference: where, and the two values (`null` where one side has
 /// nothing).
@@ -177,14 +177,7 @@ fn statistics(dir: &Path, build: &BuildJson) -> Result<BTreeMap<String, Value>, 
         .iter()
         .map(|&c| windows.corpora[c as usize].clone())
         .collect();
-    let values = ENVELOPE_NAMES
-        .iter()
-        .enumerate()
-        .map(|(b, &name)| {
-            let bound = windows.envelope.iter().map(|e| Some(f64::from(e[b])));
-            (name, bound.collect())
-        })
-        .collect();
+    let values = windows.envelope_columns();
     let table = tables::quantiles(&Columns {
         corpus: corpus.clone(),
         values,

@@ -179,7 +179,7 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
 
     let report_dir = out.join("report");
     let report_json = report_dir.join("report.json");
-    let done = if !args.fresh && up_to_date(&report_json, &[build_json.clone()]) {
+    let done = if !args.fresh && up_to_date(&report_json, std::slice::from_ref(&build_json)) {
         Done::Reused
     } else {
         let report = super::stats::write_report(&build_dir, &report_dir, None)?;

@@ -34,7 +34,7 @@ impl Axis {
             .ceil()
             .max(first + 1.0);
         let (first, end) = (first.max(0.0), end.min(self.cells as f64));
-        if !(first < end) {
+        if first >= end || first.is_nan() || end.is_nan() {
             return (0, 0);
         }
         (first as usize, end as usize)

@@ -339,14 +339,7 @@ pub fn analyse(
             .collect();
     progress(Step::Tick);
 
-    let mut values: Vec<(&'static str, Vec<Option<f64>>)> = ENVELOPE_NAMES
-        .iter()
-        .enumerate()
-        .map(|(b, &name)| {
-            let bound = windows.envelope.iter().map(|e| Some(f64::from(e[b])));
-            (name, bound.collect())
-        })
-        .collect();
+    let mut values: Vec<(&'static str, Vec<Option<f64>>)> = windows.envelope_columns();
     values.push((
         "box_volume_m3",
         per_window.iter().map(|w| Some(w.volume_m3)).collect(),

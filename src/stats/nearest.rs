@@ -200,9 +200,9 @@ mod tests {
             }
         }
         let fast = nearest_other_all(&points, &groups);
-        for i in 0..points.len() {
+        for (i, found) in fast.iter().enumerate() {
             let expected = brute(&points, &groups, i).unwrap();
-            let found = fast[i].unwrap();
+            let found = found.unwrap();
             assert!(
                 (found - expected).abs() < 1e-12,
                 "{i}: {found} vs {expected}"

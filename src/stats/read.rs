@@ -13,7 +13,7 @@ use parquet::arrow::ProjectionMask;
 use polars::prelude::*;
 use rayon::prelude::*;
 
-use super::StatsError;
+use super::{StatsError, ENVELOPE_NAMES};
 use crate::build::window::{HISTORY, STORED};
 use crate::features::FEATURE_DIM;
 
@@ -51,6 +51,19 @@ impl Windows {
     /// Window `i`'s wrists: 34 frames × 6 values.
     pub fn wrists_of(&self, i: usize) -> &[f32] {
         &self.wrists[i * STORED * 6..(i + 1) * STORED * 6]
+    }
+
+    /// One column per envelope bound ([`ENVELOPE_NAMES`]), arm lengths, for
+    /// the quantile tables.
+    pub fn envelope_columns(&self) -> Vec<(&'static str, Vec<Option<f64>>)> {
+        ENVELOPE_NAMES
+            .iter()
+            .enumerate()
+            .map(|(b, &name)| {
+                let bound = self.envelope.iter().map(|e| Some(f64::from(e[b])));
+                (name, bound.collect())
+            })
+            .collect()
     }
 
     /// A window's name in messages: `recording@start_frame`.
