@@ -5,7 +5,10 @@
 //! [`load`] resamples them to 15 Hz ([`resample`]) and maps them onto the
 //! unified skeleton ([`skeleton`], [`unify`]) as a corpus spec says
 //! ([`spec`]); [`features`] encodes them into the 123-D representation, which
-//! [`motion_file`] stores and [`check`] measures.
+//! [`motion_file`] stores and [`check`] measures. [`scan`] and [`split`]
+//! list and split the releases; [`build`] cuts windows into shards; the
+//! consumers of the shards are [`stats`] (the report) and [`compare`] (two
+//! builds side by side).
 
 pub mod array;
 pub mod atomic;

@@ -166,12 +166,14 @@ mod tests {
 
     #[test]
     fn counts_equal_the_direct_count_in_two_and_three_dimensions() {
+        // Bounds off the cell edges, where floor and a comparison could
+        // round differently.
         let boxes = [
-            [-0.31, 0.12, 0.0, 0.5, -0.2, 0.33],
-            [0.05, 0.06, 0.1, 0.2, 0.0, 0.01], // thinner than a cell in x
-            [0.13, 0.13, 0.27, 0.27, 0.05, 0.05], // a point
-            [-1.0, 1.0, -1.0, 1.0, -1.0, 1.0], // past the grid
-            [0.2, 0.4, 0.3, 0.35, 0.1, 0.9],
+            [-0.312, 0.121, 0.013, 0.517, -0.207, 0.333],
+            [0.051, 0.058, 0.107, 0.213, 0.003, 0.011], // thinner than a cell in x
+            [0.131, 0.131, 0.273, 0.273, 0.057, 0.057], // a point
+            [-1.0, 1.0, -1.0, 1.0, -1.0, 1.0],          // past the grid
+            [0.203, 0.397, 0.301, 0.353, 0.107, 0.893],
         ];
         let axes3 = [
             Axis::spanning(-0.4, 0.5, 0.05),
