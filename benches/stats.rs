@@ -12,12 +12,11 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Instant;
 
-use gestadapt::build::assemble;
 use gestadapt::build::config::BuildConfig;
 use gestadapt::build::recording::RecordingReport;
 use gestadapt::build::window::{Funnel, Window, AUDIO_SAMPLES, HISTORY, STORED};
+use gestadapt::build::{assemble, BuildJson};
 use gestadapt::features::FEATURE_DIM;
-use gestadapt::stats::read_build_json;
 
 const CORPORA: [&str; 6] = [
     "beat",
@@ -191,7 +190,7 @@ fn main() {
         .map(PathBuf::from)
         .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("target/bench-stats"));
     let build = dir.join(format!("build-{windows}"));
-    if read_build_json(&build).ok().map(|b| b.total.windows) != Some(windows) {
+    if BuildJson::read(&build).ok().map(|b| b.total.windows) != Some(windows) {
         write_build(&build, windows);
     }
     let shard_bytes: u64 = walk_size(&build);

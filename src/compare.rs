@@ -10,8 +10,8 @@ use serde::Serialize;
 use serde_json::Value;
 
 use crate::build::BuildJson;
-use crate::stats::tables::{self, Columns, Quantiles};
-use crate::stats::{read, read_build_json, StatsError};
+use crate::stats::tables::{self, Quantiles};
+use crate::stats::{read, StatsError};
 
 /// One difference: where, and the two values (`null` where one side has
 /// nothing).
@@ -40,7 +40,7 @@ const RELATIVE_TOLERANCE: f64 = 1e-9;
 
 /// Compares the builds in directories `a` and `b`.
 pub fn compare(a: &Path, b: &Path) -> Result<Comparison, StatsError> {
-    let (ja, jb) = (read_build_json(a)?, read_build_json(b)?);
+    let (ja, jb) = (BuildJson::read(a)?, BuildJson::read(b)?);
     let mut out = Vec::new();
     let to_json = |v: &BuildJson| serde_json::to_value(v).expect("build.json serialises");
     let (va, vb) = (to_json(&ja), to_json(&jb));
@@ -171,25 +171,15 @@ fn statistics(dir: &Path, build: &BuildJson) -> Result<BTreeMap<String, Value>, 
         .map(|s| (dir.join(&s.path), String::new()))
         .filter(|(p, _)| p.is_file())
         .collect();
-    let windows = read::windows(&shards)?;
-    let corpus: Vec<String> = windows
-        .corpus
-        .iter()
-        .map(|&c| windows.corpora[c as usize].clone())
-        .collect();
-    let values = windows.envelope_columns();
-    let table = tables::quantiles(&Columns {
-        corpus: corpus.clone(),
-        values,
-    })?;
+    let windows = read::windows(&shards, read::Projection::Envelopes)?;
+    let table = tables::quantiles(windows.corpus_column(), &windows.envelope_columns())?;
+    let counts = windows.per_corpus();
     let mut out = BTreeMap::new();
-    for (name, quantiles) in table {
-        let Some(name) = name else { continue };
-        let windows = corpus.iter().filter(|c| **c == name).count();
-        let envelope: BTreeMap<String, Quantiles> = quantiles;
+    for (c, name) in windows.corpora.iter().enumerate() {
+        let envelope: &BTreeMap<String, Quantiles> = &table[&Some(name.clone())];
         out.insert(
-            name,
-            serde_json::json!({"windows": windows, "envelope": envelope}),
+            name.clone(),
+            serde_json::json!({"windows": counts[c], "envelope": envelope}),
         );
     }
     Ok(out)

@@ -435,7 +435,7 @@ fn stats_cli_exits_1_on_a_leak_and_prints_the_report_path() {
     let stdout = String::from_utf8_lossy(&run.stdout);
     assert_eq!(run.status.code(), Some(1), "{stdout}\n{stderr}");
     assert!(
-        stderr.contains("split leak: b/1 on test and train"),
+        stderr.contains("split leak: `b/1` (b) has windows on test and train"),
         "{stderr}"
     );
     assert!(stdout.contains("integrity: 1 PROBLEMS"), "{stdout}");

@@ -115,6 +115,14 @@ impl BuildConfig {
         Ok(())
     }
 
+    /// sha256 of the config as `build.json` holds it (compact JSON): shards
+    /// carry it in their metadata, the stats report quotes it.
+    pub fn sha256(&self) -> String {
+        use sha2::Digest;
+        let json = serde_json::to_string(self).expect("a config serialises");
+        crate::build::recording::hex(&sha2::Sha256::digest(json.as_bytes()))
+    }
+
     /// Windows per shard: the target size over one window's bytes.
     pub fn shard_rows(&self) -> usize {
         ((self.shard_mb * 1e6 / crate::build::window::WINDOW_BYTES as f64) as usize).max(1)

@@ -154,6 +154,16 @@ pub struct InputRecording {
     pub windows: u64,
 }
 
+impl BuildJson {
+    /// Reads `dir/build.json`.
+    pub fn read(dir: &Path) -> Result<BuildJson, BuildError> {
+        let path = dir.join("build.json");
+        let text = std::fs::read_to_string(&path).map_err(io_error(&path))?;
+        serde_json::from_str(&text)
+            .map_err(|e| BuildError::Inputs(format!("{}: {e}", path.display())))
+    }
+}
+
 /// Per corpus (and in total): recordings, hours, windows and the funnel.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct CorpusSummary {
@@ -309,10 +319,7 @@ fn up_to_date(
     config: &BuildConfig,
     jobs: Option<usize>,
 ) -> Result<Option<BuildJson>, BuildError> {
-    let Ok(text) = std::fs::read_to_string(out.join("build.json")) else {
-        return Ok(None);
-    };
-    let Ok(previous) = serde_json::from_str::<BuildJson>(&text) else {
+    let Ok(previous) = BuildJson::read(out) else {
         return Ok(None);
     };
     // A recording that failed last time is retried, so a build that

@@ -8,11 +8,10 @@
 //! recordings (constructed test builds, the stats benchmark).
 
 use std::collections::HashMap;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
-use sha2::Digest;
 
 use crate::build::config::BuildConfig;
 use crate::build::recording::{file_sha256, RecordingReport};
@@ -142,7 +141,6 @@ fn write_shard(
     windows: WindowSource,
     config: &BuildConfig,
 ) -> Result<(), ShardError> {
-    let config_json = serde_json::to_string(config).expect("a config serialises");
     let metadata = HashMap::from([
         ("split".to_string(), split.to_string()),
         ("shard".to_string(), index.to_string()),
@@ -150,10 +148,7 @@ fn write_shard(
             "gestadapt.version".to_string(),
             env!("CARGO_PKG_VERSION").to_string(),
         ),
-        (
-            "build_config_sha256".to_string(),
-            crate::build::recording::hex(&sha2::Sha256::digest(config_json.as_bytes())),
-        ),
+        ("build_config_sha256".to_string(), config.sha256()),
     ]);
     let mut out = ParquetOut::create(path, metadata, config.zstd_level)?;
     let schema = out.schema();
@@ -164,18 +159,16 @@ fn write_shard(
         let end = piece.offset + piece.rows;
         while at < end {
             let take = (group - pending.len() as u64).min(end - at);
-            let read = windows(piece.spill.report, at, take).map_err(|source| ShardError::Io {
-                path: PathBuf::from(&piece.spill.report.id),
-                source,
-            })?;
+            // A failed read names the shard being written and the recording.
+            let id = &piece.spill.report.id;
+            let invalid = |message: String| ShardError::Invalid {
+                path: path.to_path_buf(),
+                message: format!("the windows of {id}: {message}"),
+            };
+            let read = windows(piece.spill.report, at, take).map_err(|e| invalid(e.to_string()))?;
             if read.len() as u64 != take {
-                return Err(ShardError::Io {
-                    path: PathBuf::from(&piece.spill.report.id),
-                    source: std::io::Error::other(format!(
-                        "asked for {take} windows from {at}, got {}",
-                        read.len()
-                    )),
-                });
+                let got = read.len();
+                return Err(invalid(format!("asked for {take} from {at}, got {got}")));
             }
             pending.extend(read.into_iter().map(|w| (&piece.spill.labels, w)));
             at += take;

@@ -152,9 +152,7 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
     let mut inputs = scans.clone();
     inputs.push(split_table.clone());
     let (done, build) = if !args.fresh && up_to_date(&build_json, &inputs) {
-        let text = std::fs::read_to_string(&build_json)
-            .with_context(|| format!("reading {}", build_json.display()))?;
-        (Done::Reused, serde_json::from_str::<BuildJson>(&text)?)
+        (Done::Reused, BuildJson::read(&build_dir)?)
     } else {
         let model = corpora.join(SYNTHETIC_MODEL);
         let options = BuildOptions {

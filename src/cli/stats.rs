@@ -83,38 +83,11 @@ pub fn write_report(shards: &Path, out: &Path, jobs: Option<usize>) -> anyhow::R
     let problems = report.integrity.problems();
     if problems > 0 {
         log::error!("{problems} INTEGRITY PROBLEMS in {}:", shards.display());
-        for line in integrity_lines(&report) {
+        for line in report.integrity.lines() {
             log::error!("  {line}");
         }
     }
     Ok(report)
-}
-
-fn integrity_lines(report: &Report) -> Vec<String> {
-    let i = &report.integrity;
-    let mut lines: Vec<String> = i
-        .shards
-        .iter()
-        .map(|s| format!("shard {}: {}", s.path, s.problem))
-        .collect();
-    lines.extend(
-        i.leaks
-            .iter()
-            .map(|l| format!("split leak: {} on {}", l.recording, l.sides.join(" and "))),
-    );
-    for (n, what) in [
-        (i.misfiled_rows, "rows in the wrong split folder"),
-        (i.non_finite_windows, "windows with non-finite features"),
-        (i.non_unit_windows, "windows with non-unit directions"),
-        (i.envelope_misses, "envelopes that do not hold their wrists"),
-    ] {
-        if n > 0 {
-            lines.push(format!("{n} {what}"));
-        }
-    }
-    lines.extend(i.count_mismatches.iter().cloned());
-    lines.extend(i.examples.iter().map(|e| format!("e.g. {e}")));
-    lines
 }
 
 fn print_summary(report: &Report, out: &Path) {

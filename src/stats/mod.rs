@@ -23,9 +23,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
-use sha2::{Digest, Sha256};
 
-use crate::build::recording::hex;
 use crate::build::window::{HISTORY, STORED};
 use crate::build::BuildJson;
 use crate::skeleton::ARM_LENGTH_M;
@@ -45,8 +43,8 @@ pub enum StatsError {
         #[source]
         source: std::io::Error,
     },
-    #[error("{}: {message}", path.display())]
-    BuildJson { path: PathBuf, message: String },
+    #[error(transparent)]
+    Build(#[from] crate::build::BuildError),
     #[error("polars, {what}: {source}")]
     Polars {
         what: String,
@@ -152,7 +150,56 @@ pub struct Integrity {
     pub examples: Vec<String>,
 }
 
+/// At most this many example windows are kept (the counts are complete).
+const MAX_EXAMPLES: usize = 20;
+
 impl Integrity {
+    fn example(&mut self, line: String) {
+        if self.examples.len() < MAX_EXAMPLES {
+            self.examples.push(line);
+        }
+    }
+
+    /// One line per problem (and per example), for stderr and the report.
+    pub fn lines(&self) -> Vec<String> {
+        let mut lines: Vec<String> = self
+            .shards
+            .iter()
+            .map(|s| format!("shard `{}`: {}", s.path, s.problem))
+            .collect();
+        lines.extend(self.leaks.iter().map(|l| {
+            format!(
+                "split leak: `{}` ({}) has windows on {}",
+                l.recording,
+                l.corpus,
+                l.sides.join(" and ")
+            )
+        }));
+        for (count, what) in [
+            (
+                self.misfiled_rows,
+                "rows whose split column disagrees with their shard's folder",
+            ),
+            (self.non_finite_windows, "windows with a non-finite feature"),
+            (self.non_unit_windows, "windows with a non-unit direction"),
+            (
+                self.envelope_misses,
+                "windows whose envelope does not hold their wrists",
+            ),
+        ] {
+            if count > 0 {
+                lines.push(format!("{count} {what}"));
+            }
+        }
+        lines.extend(
+            self.count_mismatches
+                .iter()
+                .map(|m| format!("window count: {m}")),
+        );
+        lines.extend(self.examples.iter().map(|e| format!("e.g. {e}")));
+        lines
+    }
+
     /// How many problems there are, all kinds together.
     pub fn problems(&self) -> u64 {
         self.shards.len() as u64
@@ -229,26 +276,13 @@ pub enum Step<'a> {
 /// Called at every [`Step`].
 pub type Progress<'a> = &'a (dyn Fn(Step) + Sync);
 
-/// Reads `build.json` of `dir`.
-pub fn read_build_json(dir: &Path) -> Result<BuildJson, StatsError> {
-    let path = dir.join("build.json");
-    let text = std::fs::read_to_string(&path).map_err(|source| StatsError::Io {
-        path: path.clone(),
-        source,
-    })?;
-    serde_json::from_str(&text).map_err(|e| StatsError::BuildJson {
-        path,
-        message: e.to_string(),
-    })
-}
-
 /// Analyses the build in `dir`.
 pub fn analyse(
     dir: &Path,
     config: &StatsConfig,
     progress: Progress,
 ) -> Result<(Report, Views), StatsError> {
-    let build = read_build_json(dir)?;
+    let build = BuildJson::read(dir)?;
     let mut integrity = Integrity::default();
 
     progress(Step::Stage("checking shards", build.shards.len() as u64));
@@ -266,28 +300,17 @@ pub fn analyse(
         .collect();
 
     progress(Step::Stage("reading labels and envelopes", 1));
-    let windows = read::windows(&shards)?;
+    let windows = read::windows(&shards, read::Projection::EnvelopesAndWrists)?;
+    let per_corpus = windows.per_corpus();
     progress(Step::Tick);
 
-    let corpus_names: Vec<&str> = windows
-        .corpus
-        .iter()
-        .map(|&c| windows.corpora[c as usize].as_str())
-        .collect();
-    let recording_names: Vec<&str> = windows
-        .recording
-        .iter()
-        .map(|&r| windows.recordings[r as usize].as_str())
-        .collect();
-    let split: Vec<&str> = windows.split.iter().map(String::as_str).collect();
-    let folder: Vec<&str> = windows.folder.iter().map(String::as_str).collect();
-    let sides = tables::sides(&corpus_names, &recording_names, &split, &folder)?;
+    let sides = tables::sides(&windows.labels)?;
     integrity.leaks = sides.leaks.clone();
     integrity.misfiled_rows = sides.misfiled;
 
     // The motion pass: every window checked, a sample kept for the PCA.
     let offsets = shard_offsets(&usable);
-    let samples = pca_rows(&windows, &offsets, config);
+    let samples = pca_rows(&windows, &per_corpus, &offsets, config);
     progress(Step::Stage("checking motion", shards.len() as u64));
     let paths: Vec<PathBuf> = shards.iter().map(|(p, _)| p.clone()).collect();
     let checks = read::check_all(&paths, &samples, &|| progress(Step::Tick))?;
@@ -298,9 +321,7 @@ pub fn analyse(
         for (row, what) in check.examples {
             let i = offsets[k] + row as usize;
             if i < windows.len() {
-                integrity
-                    .examples
-                    .push(format!("{}: {what}", windows.name(i)));
+                integrity.example(format!("{}: {what}", windows.name(i)));
             }
         }
         sample_rows.extend(
@@ -316,12 +337,10 @@ pub fn analyse(
     for (i, w) in per_window.iter().enumerate() {
         if !w.contains_wrists {
             integrity.envelope_misses += 1;
-            if integrity.examples.len() < 20 {
-                integrity.examples.push(format!(
-                    "{}: the envelope does not hold the window's wrists",
-                    windows.name(i)
-                ));
-            }
+            integrity.example(format!(
+                "{}: the envelope does not hold the window's wrists",
+                windows.name(i)
+            ));
         }
     }
     progress(Step::Tick);
@@ -354,17 +373,18 @@ pub fn analyse(
     ));
     values.push(("nearest_wrist_cm", nearest_wrist.clone()));
     values.push(("nearest_body_cm", nearest_body.clone()));
-    let table = tables::quantiles(&tables::Columns {
-        corpus: corpus_names.iter().map(|c| c.to_string()).collect(),
-        values,
-    })?;
+    let table = tables::quantiles(windows.corpus_column(), &values)?;
     progress(Step::Tick);
 
     progress(Step::Stage("workspace coverage and PCA", 2));
-    let (supports, pooled_support) = workspace(&windows, config);
+    let thresholds: Vec<u32> = per_corpus
+        .iter()
+        .map(|&n| ((n as f64 * config.support_share).ceil() as u32).max(1))
+        .collect();
+    let (supports, pooled_support) = workspace(&windows, &thresholds, config);
     let views = VIEWS
         .iter()
-        .map(|&(name, dims)| view(&windows, config, name, dims))
+        .map(|&(name, dims)| view(&windows, &thresholds, config, name, dims))
         .collect();
     progress(Step::Tick);
     let (pca, pca_points) = fit_pca(&windows, &sample_rows);
@@ -373,7 +393,7 @@ pub fn analyse(
     let mut corpora = BTreeMap::new();
     for (c, name) in windows.corpora.iter().enumerate() {
         let mut stats = corpus_stats(&table[&Some(name.clone())]);
-        stats.windows = windows.corpus.iter().filter(|&&k| k as usize == c).count() as u64;
+        stats.windows = per_corpus[c] as u64;
         stats.support_m3 = supports[c];
         stats.workspace_share = if pooled_support > 0.0 {
             supports[c] / pooled_support
@@ -398,12 +418,11 @@ pub fn analyse(
         }
     }
 
-    let config_json = serde_json::to_string(&build.config).unwrap_or_default();
     let report = Report {
         schema: REPORT_SCHEMA.into(),
         gestadapt_version: env!("CARGO_PKG_VERSION").into(),
         build_version: build.gestadapt_version.clone(),
-        build_config_sha256: hex(&Sha256::digest(config_json.as_bytes())),
+        build_config_sha256: build.config.sha256(),
         config: config.clone(),
         shards: build.shards.len() as u64,
         windows: windows.len() as u64,
@@ -512,12 +531,12 @@ fn shard_offsets(usable: &[Option<u64>]) -> Vec<usize> {
 
 /// Rows (per readable shard) sampled for the PCA: up to
 /// `pca_windows_per_corpus` windows per corpus, evenly spaced.
-fn pca_rows(windows: &Windows, offsets: &[usize], config: &StatsConfig) -> Vec<Vec<u64>> {
-    let mut per_corpus = vec![0usize; windows.corpora.len()];
-    windows
-        .corpus
-        .iter()
-        .for_each(|&c| per_corpus[c as usize] += 1);
+fn pca_rows(
+    windows: &Windows,
+    per_corpus: &[usize],
+    offsets: &[usize],
+    config: &StatsConfig,
+) -> Vec<Vec<u64>> {
     let mut seen = vec![0usize; windows.corpora.len()];
     let mut rows = vec![Vec::new(); offsets.len()];
     let mut shard = 0;
@@ -580,21 +599,16 @@ fn axes_for(windows: &Windows, dims: &[usize], cell_m: f64) -> Vec<Axis> {
         .collect()
 }
 
-/// Threshold count for corpus `c`'s support.
-fn support_threshold(windows: &Windows, c: usize, config: &StatsConfig) -> u32 {
-    let n = windows.corpus.iter().filter(|&&k| k as usize == c).count();
-    ((n as f64 * config.support_share).ceil() as u32).max(1)
-}
-
-/// Each corpus's support volume in 3-D, and that of their union (m³).
-fn workspace(windows: &Windows, config: &StatsConfig) -> (Vec<f64>, f64) {
+/// Each corpus's support volume in 3-D (cells covered by at least
+/// `thresholds[c]` of its envelopes), and that of their union (m³).
+fn workspace(windows: &Windows, thresholds: &[u32], config: &StatsConfig) -> (Vec<f64>, f64) {
     let axes = axes_for(windows, &[0, 1, 2], config.cell_3d_m);
     let cells: usize = axes.iter().map(|a| a.cells).product();
     let mut union = vec![false; cells];
     let mut volumes = Vec::new();
     for c in 0..windows.corpora.len() {
         let grid = coverage::count(&axes, &[0, 1, 2], boxes_m(windows, Some(c)));
-        let support = grid.support(support_threshold(windows, c, config));
+        let support = grid.support(thresholds[c]);
         let n = support.iter().filter(|&&s| s).count();
         volumes.push(n as f64 * grid.cell_size());
         union.iter_mut().zip(&support).for_each(|(u, &s)| *u |= s);
@@ -603,14 +617,17 @@ fn workspace(windows: &Windows, config: &StatsConfig) -> (Vec<f64>, f64) {
     (volumes, union.iter().filter(|&&s| s).count() as f64 * cell)
 }
 
-fn view(windows: &Windows, config: &StatsConfig, name: &'static str, dims: [usize; 2]) -> View {
+fn view(
+    windows: &Windows,
+    thresholds: &[u32],
+    config: &StatsConfig,
+    name: &'static str,
+    dims: [usize; 2],
+) -> View {
     let axes = axes_for(windows, &dims, config.cell_2d_m);
     let pooled = coverage::count(&axes, &dims, boxes_m(windows, None));
     let supports = (0..windows.corpora.len())
-        .map(|c| {
-            coverage::count(&axes, &dims, boxes_m(windows, Some(c)))
-                .support(support_threshold(windows, c, config))
-        })
+        .map(|c| coverage::count(&axes, &dims, boxes_m(windows, Some(c))).support(thresholds[c]))
         .collect();
     let label = |d: usize| ["x (m)", "y (m)", "z (m)"][d];
     View {

@@ -27,12 +27,13 @@ pub struct Windows {
     /// Distinct recording ids, sorted; `recording[i]` indexes it.
     pub recordings: Vec<String>,
     pub recording: Vec<u32>,
-    /// The `split` column of each row.
-    pub split: Vec<String>,
-    /// The split folder of the shard holding each row (`train`, `test`).
-    pub folder: Vec<String>,
+    /// The label columns for the polars tables: `corpus`, `recording`,
+    /// `split` (the rows' column) and `folder` (the split folder of the
+    /// shard holding the row).
+    pub labels: DataFrame,
     pub start_frame: Vec<i32>,
-    /// 34 × (left xyz, right xyz) metres per window, window-major.
+    /// 34 × (left xyz, right xyz) metres per window, window-major; empty
+    /// when read with [`Projection::Envelopes`].
     pub wrists: Vec<f32>,
     /// (lx, ux, ly, uy, lz, uz), arm lengths.
     pub envelope: Vec<[f32; 6]>,
@@ -46,6 +47,20 @@ impl Windows {
 
     pub fn is_empty(&self) -> bool {
         self.corpus.is_empty()
+    }
+
+    /// The `corpus` label column (one row per window), for the polars tables.
+    pub fn corpus_column(&self) -> &Column {
+        self.labels
+            .column("corpus")
+            .expect("the labels hold the corpus column")
+    }
+
+    /// How many windows each corpus (by index) has.
+    pub fn per_corpus(&self) -> Vec<usize> {
+        let mut counts = vec![0; self.corpora.len()];
+        self.corpus.iter().for_each(|&c| counts[c as usize] += 1);
+        counts
     }
 
     /// Window `i`'s wrists: 34 frames × 6 values.
@@ -82,11 +97,27 @@ fn polars_error(what: &str) -> impl FnOnce(PolarsError) -> StatsError + '_ {
     }
 }
 
-/// Reads the label, wrist and envelope columns of `shards` (paths of
-/// existing files, with their split folder) with one lazy scan.
-pub fn windows(shards: &[(PathBuf, String)]) -> Result<Windows, StatsError> {
+/// Which columns beside the labels [`windows`] reads.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Projection {
+    /// Envelopes (wrist and whole upper body).
+    Envelopes,
+    /// Envelopes and the 34 frames of wrist positions.
+    EnvelopesAndWrists,
+}
+
+/// Reads the label and envelope columns (and the wrists, if asked) of
+/// `shards` (paths of existing files, with their split folder) with one
+/// lazy scan.
+pub fn windows(
+    shards: &[(PathBuf, String)],
+    projection: Projection,
+) -> Result<Windows, StatsError> {
     if shards.is_empty() {
-        return Ok(Windows::default());
+        return Ok(Windows {
+            labels: empty_labels(),
+            ..Windows::default()
+        });
     }
     let paths: Vec<PlRefPath> = shards
         .iter()
@@ -97,29 +128,38 @@ pub fn windows(shards: &[(PathBuf, String)]) -> Result<Windows, StatsError> {
         include_file_paths: Some("file".into()),
         ..Default::default()
     };
+    let mut columns = vec![
+        col("file"),
+        col("corpus"),
+        col("recording"),
+        col("split"),
+        col("start_frame"),
+        col("envelope"),
+        col("body_envelope"),
+    ];
+    if projection == Projection::EnvelopesAndWrists {
+        columns.push(col("wrists"));
+    }
     let frame = LazyFrame::scan_parquet_files(paths.into_iter().collect(), args)
         .map_err(polars_error("scanning the shards"))?
-        .select([
-            col("file"),
-            col("corpus"),
-            col("recording"),
-            col("split"),
-            col("start_frame"),
-            col("wrists"),
-            col("envelope"),
-            col("body_envelope"),
-        ])
+        .select(columns)
         .collect()
         .map_err(polars_error("reading the shards"))?;
     let folder_of: HashMap<String, &str> = shards
         .iter()
         .map(|(p, folder)| (p.to_string_lossy().to_string(), folder.as_str()))
         .collect();
-    let files = strings(&frame, "file")?;
-    let folder = files
+    let folder: Vec<&str> = strings(&frame, "file")?
         .iter()
-        .map(|f| folder_of.get(f).copied().unwrap_or("?").to_string())
+        .map(|f| folder_of.get(f).copied().unwrap_or("?"))
         .collect();
+    let labels = frame
+        .select(["corpus", "recording", "split"])
+        .and_then(|mut l| {
+            l.with_column(Column::new("folder".into(), folder))?;
+            Ok(l)
+        })
+        .map_err(polars_error("label columns"))?;
     let (corpora, corpus) = codes(strings(&frame, "corpus")?);
     let (recordings, recording) = codes(strings(&frame, "recording")?);
     let start_frame = frame
@@ -131,13 +171,26 @@ pub fn windows(shards: &[(PathBuf, String)]) -> Result<Windows, StatsError> {
         corpora,
         recording,
         recordings,
-        split: strings(&frame, "split")?,
-        folder,
+        labels,
         start_frame,
-        wrists: floats(&frame, "wrists", STORED * 6)?,
+        wrists: match projection {
+            Projection::EnvelopesAndWrists => floats(&frame, "wrists", STORED * 6)?,
+            Projection::Envelopes => Vec::new(),
+        },
         envelope: sixes(floats(&frame, "envelope", 6)?),
         body_envelope: sixes(floats(&frame, "body_envelope", 6)?),
     })
+}
+
+/// The label columns of a build with no rows (every shard left out).
+fn empty_labels() -> DataFrame {
+    let text = |name: &str| Column::new(name.into(), Vec::<String>::new());
+    DataFrame::new_infer_height(
+        ["corpus", "recording", "split", "folder"]
+            .map(text)
+            .to_vec(),
+    )
+    .expect("columns of one length")
 }
 
 fn strings(frame: &DataFrame, name: &str) -> Result<Vec<String>, StatsError> {

@@ -213,39 +213,8 @@ fn integrity(md: &mut String, r: &Report) {
         return;
     }
     let _ = writeln!(md, "## ⚠ INTEGRITY: {} PROBLEMS\n", i.problems());
-    for s in &i.shards {
-        let _ = writeln!(md, "- shard `{}`: {}", s.path, s.problem);
-    }
-    for l in &i.leaks {
-        let _ = writeln!(
-            md,
-            "- split leak: `{}` ({}) has windows on {}",
-            l.recording,
-            l.corpus,
-            l.sides.join(" and ")
-        );
-    }
-    for (count, what) in [
-        (
-            i.misfiled_rows,
-            "rows whose split column disagrees with their shard's folder",
-        ),
-        (i.non_finite_windows, "windows with a non-finite feature"),
-        (i.non_unit_windows, "windows with a non-unit direction"),
-        (
-            i.envelope_misses,
-            "windows whose envelope does not hold their wrists",
-        ),
-    ] {
-        if count > 0 {
-            let _ = writeln!(md, "- {count} {what}");
-        }
-    }
-    for m in &i.count_mismatches {
-        let _ = writeln!(md, "- window count: {m}");
-    }
-    for e in &i.examples {
-        let _ = writeln!(md, "  - e.g. {e}");
+    for line in i.lines() {
+        let _ = writeln!(md, "- {line}");
     }
     md.push('\n');
 }

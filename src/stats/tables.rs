@@ -47,25 +47,22 @@ fn polars_error(what: &'static str) -> impl FnOnce(PolarsError) -> StatsError {
     }
 }
 
-/// Per-window values: a corpus label and named f64 columns (`None` where a
-/// value does not exist, e.g. a window with no other recording to compare).
-pub struct Columns {
-    pub corpus: Vec<String>,
-    pub values: Vec<(&'static str, Vec<Option<f64>>)>,
-}
+/// Named per-window f64 columns (`None` where a value does not exist, e.g.
+/// a window with no other recording to compare).
+pub type Values = [(&'static str, Vec<Option<f64>>)];
 
 /// Quantiles of every column, per corpus (sorted) and pooled (key `None`).
 pub type QuantileTable = BTreeMap<Option<String>, BTreeMap<String, Quantiles>>;
 
-/// [`QUANTILES`] of each of `columns`' values per corpus and pooled.
-pub fn quantiles(columns: &Columns) -> Result<QuantileTable, StatsError> {
-    let mut series = vec![Column::new("corpus".into(), &columns.corpus)];
-    for (name, values) in &columns.values {
+/// [`QUANTILES`] of each of `values` per corpus (`corpus`, the labels'
+/// column, one row per window) and pooled.
+pub fn quantiles(corpus: &Column, values: &Values) -> Result<QuantileTable, StatsError> {
+    let mut series = vec![corpus.clone()];
+    for (name, values) in values {
         series.push(Column::new((*name).into(), values));
     }
     let frame = DataFrame::new_infer_height(series).map_err(polars_error("per-window table"))?;
-    let aggregates: Vec<Expr> = columns
-        .values
+    let aggregates: Vec<Expr> = values
         .iter()
         .flat_map(|(name, _)| {
             QUANTILES.iter().map(move |(q, label)| {
@@ -96,19 +93,19 @@ pub fn quantiles(columns: &Columns) -> Result<QuantileTable, StatsError> {
         .map_err(polars_error("corpus"))?;
     for (row, corpus) in corpora.iter().enumerate() {
         let corpus = corpus.unwrap_or_default().to_string();
-        table.insert(Some(corpus), read_row(&per_corpus, row, columns)?);
+        table.insert(Some(corpus), read_row(&per_corpus, row, values)?);
     }
-    table.insert(None, read_row(&pooled, 0, columns)?);
+    table.insert(None, read_row(&pooled, 0, values)?);
     Ok(table)
 }
 
 fn read_row(
     frame: &DataFrame,
     row: usize,
-    columns: &Columns,
+    values: &Values,
 ) -> Result<BTreeMap<String, Quantiles>, StatsError> {
     let mut out = BTreeMap::new();
-    for (name, _) in &columns.values {
+    for (name, _) in values {
         let mut q = Quantiles::default();
         for (_, label) in QUANTILES {
             let value = frame
@@ -147,20 +144,9 @@ pub struct Sides {
 }
 
 /// Counts windows and recordings by corpus and split side (the folder),
-/// and finds leaks, with polars group-bys over the label columns.
-pub fn sides(
-    corpus: &[&str],
-    recording: &[&str],
-    split: &[&str],
-    folder: &[&str],
-) -> Result<Sides, StatsError> {
-    let frame = DataFrame::new_infer_height(vec![
-        Column::new("corpus".into(), corpus),
-        Column::new("recording".into(), recording),
-        Column::new("split".into(), split),
-        Column::new("folder".into(), folder),
-    ])
-    .map_err(polars_error("label table"))?;
+/// and finds leaks, with polars group-bys over the label columns
+/// (`corpus`, `recording`, `split`, `folder`: [`super::read::Windows::labels`]).
+pub fn sides(frame: &DataFrame) -> Result<Sides, StatsError> {
     let counted = frame
         .clone()
         .lazy()
@@ -246,6 +232,7 @@ pub fn sides(
         })
         .collect();
     let misfiled = frame
+        .clone()
         .lazy()
         .filter(col("split").neq(col("folder")))
         .select([len().cast(DataType::UInt64).alias("n")])
@@ -267,19 +254,15 @@ mod tests {
     fn quantiles_interpolate_linearly_like_numpy() {
         // numpy.quantile([1, 2, 3, 4, 5, 10], q) for q = .05 .25 .5 .75 .95
         // is 1.25, 2.25, 3.5, 4.75, 8.75 (linear, h = (n-1)q).
-        let columns = Columns {
-            corpus: ["a", "a", "a", "a", "a", "a", "b"]
-                .map(String::from)
-                .to_vec(),
-            values: vec![(
-                "x",
-                [1.0, 2.0, 3.0, 4.0, 5.0, 10.0, 7.0]
-                    .into_iter()
-                    .map(Some)
-                    .collect(),
-            )],
-        };
-        let table = quantiles(&columns).unwrap();
+        let corpus = Column::new("corpus".into(), ["a", "a", "a", "a", "a", "a", "b"]);
+        let values = [(
+            "x",
+            [1.0, 2.0, 3.0, 4.0, 5.0, 10.0, 7.0]
+                .into_iter()
+                .map(Some)
+                .collect(),
+        )];
+        let table = quantiles(&corpus, &values).unwrap();
         let a = table[&Some("a".to_string())]["x"];
         let expected = [1.25, 2.25, 3.5, 4.75, 8.75];
         let found = [a.p5, a.p25, a.p50, a.p75, a.p95].map(|v| v.unwrap());
@@ -293,13 +276,14 @@ mod tests {
 
     #[test]
     fn a_recording_on_both_sides_is_a_leak() {
-        let sides = sides(
-            &["a", "a", "a", "b"],
-            &["a/1", "a/1", "a/2", "b/1"],
-            &["train", "test", "train", "test"],
-            &["train", "test", "train", "train"],
-        )
+        let labels = DataFrame::new_infer_height(vec![
+            Column::new("corpus".into(), ["a", "a", "a", "b"]),
+            Column::new("recording".into(), ["a/1", "a/1", "a/2", "b/1"]),
+            Column::new("split".into(), ["train", "test", "train", "test"]),
+            Column::new("folder".into(), ["train", "test", "train", "train"]),
+        ])
         .unwrap();
+        let sides = sides(&labels).unwrap();
         assert_eq!(sides.misfiled, 1);
         let leaks: Vec<&str> = sides.leaks.iter().map(|l| l.recording.as_str()).collect();
         assert_eq!(leaks, ["a/1", "b/1"]);
