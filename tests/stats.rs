@@ -187,8 +187,18 @@ fn stats_of_a_constructed_build_give_the_known_answers() {
 
     // Funnel: each recording had 20 candidates.
     let t = &report.funnel_total;
-    assert_eq!((t.recordings, t.candidates, t.kept), (3, 60, 15));
-    assert_eq!((t.silence, t.stationary, t.unstable_envelope), (9, 6, 3));
+    assert_eq!(
+        (t.recordings, t.funnel.candidates, t.funnel.kept),
+        (3, 60, 15)
+    );
+    assert_eq!(
+        (
+            t.funnel.silence,
+            t.funnel.stationary,
+            t.funnel.unstable_envelope
+        ),
+        (9, 6, 3)
+    );
     assert_eq!((t.train.windows, t.train.recordings), (11, 2));
     assert_eq!((t.test.windows, t.test.recordings), (4, 1));
     let a = &report.funnel["a"];

@@ -24,8 +24,9 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+use crate::build::window::Funnel;
 use crate::build::window::{HISTORY, STORED};
-use crate::build::BuildJson;
+use crate::build::{BuildJson, CorpusSummary};
 use crate::skeleton::ARM_LENGTH_M;
 use coverage::{Axis, Grid};
 use integrity::ShardProblem;
@@ -96,13 +97,9 @@ impl Default for StatsConfig {
 pub struct FunnelRow {
     pub recordings: u64,
     pub hours: f64,
-    pub candidates: u64,
-    pub no_extension: u64,
-    pub missing_frames: u64,
-    pub unstable_envelope: u64,
-    pub stationary: u64,
-    pub silence: u64,
-    pub kept: u64,
+    /// Candidates, each filter's drops, kept (flattened into the row).
+    #[serde(flatten)]
+    pub funnel: Funnel,
     pub train: SplitCount,
     pub test: SplitCount,
     /// Recordings the build skipped.
@@ -410,10 +407,10 @@ pub fn analyse(
     let (funnel, funnel_total) = funnel(&build, &sides.counts);
     for (name, row) in funnel.iter().chain([(&"total".to_string(), &funnel_total)]) {
         let in_shards = row.train.windows + row.test.windows;
-        if in_shards != row.kept {
+        if in_shards != row.funnel.kept {
             integrity.count_mismatches.push(format!(
                 "{name}: {in_shards} windows in the shards, build.json says {}",
-                row.kept
+                row.funnel.kept
             ));
         }
     }
@@ -638,63 +635,45 @@ fn view(
     }
 }
 
-/// The funnel per corpus and in total, with the sides as the shards hold
-/// them (recordings per side from `build.json`'s inputs, since a recording
-/// that kept no window has no rows).
+/// The funnel per corpus and in total (build.json's summaries), with the
+/// sides as the shards hold them (recordings per side from `build.json`'s
+/// inputs, since a recording that kept no window has no rows).
 fn funnel(
     build: &BuildJson,
     counts: &BTreeMap<(String, String), SplitCount>,
 ) -> (BTreeMap<String, FunnelRow>, FunnelRow) {
-    let mut rows = BTreeMap::new();
-    let mut total = FunnelRow::default();
-    for (name, summary) in &build.corpora {
-        let f = &summary.funnel;
+    // `None` is the total.
+    let row = |corpus: Option<&str>, summary: &CorpusSummary| {
         let side = |s: &str| {
-            let mut count = counts
-                .get(&(name.clone(), s.to_string()))
-                .copied()
-                .unwrap_or_default();
+            let mut count = SplitCount::default();
+            for ((c, folder), n) in counts {
+                if folder == s && corpus.is_none_or(|name| name == c) {
+                    count.windows += n.windows;
+                }
+            }
             count.recordings = build
                 .inputs
                 .recordings
                 .iter()
-                .filter(|r| r.split == s && r.id.split('/').next() == Some(name.as_str()))
+                .filter(|r| {
+                    r.split == s && corpus.is_none_or(|c| r.id.split('/').next() == Some(c))
+                })
                 .count() as u64;
             count
         };
-        let row = FunnelRow {
+        FunnelRow {
             recordings: summary.recordings,
             hours: summary.hours,
-            candidates: f.candidates,
-            no_extension: f.no_extension,
-            missing_frames: f.missing_frames,
-            unstable_envelope: f.unstable_envelope,
-            stationary: f.stationary,
-            silence: f.silence,
-            kept: f.kept,
+            funnel: summary.funnel,
             train: side("train"),
             test: side("test"),
             skipped: summary.skipped.len() as u64,
-        };
-        for (a, b) in [
-            (&mut total.recordings, row.recordings),
-            (&mut total.candidates, row.candidates),
-            (&mut total.no_extension, row.no_extension),
-            (&mut total.missing_frames, row.missing_frames),
-            (&mut total.unstable_envelope, row.unstable_envelope),
-            (&mut total.stationary, row.stationary),
-            (&mut total.silence, row.silence),
-            (&mut total.kept, row.kept),
-            (&mut total.train.windows, row.train.windows),
-            (&mut total.train.recordings, row.train.recordings),
-            (&mut total.test.windows, row.test.windows),
-            (&mut total.test.recordings, row.test.recordings),
-            (&mut total.skipped, row.skipped),
-        ] {
-            *a += b;
         }
-        total.hours += row.hours;
-        rows.insert(name.clone(), row);
-    }
-    (rows, total)
+    };
+    let rows = build
+        .corpora
+        .iter()
+        .map(|(name, summary)| (name.clone(), row(Some(name), summary)))
+        .collect();
+    (rows, row(None, &build.total))
 }

@@ -57,12 +57,12 @@ fn figures(out: &Path, report: &Report, views: &Views) -> Result<Vec<String>, St
             .values()
             .map(|f| {
                 [
-                    f.kept,
-                    f.silence,
-                    f.stationary,
-                    f.unstable_envelope,
-                    f.missing_frames,
-                    f.no_extension,
+                    f.funnel.kept,
+                    f.funnel.silence,
+                    f.funnel.stationary,
+                    f.funnel.unstable_envelope,
+                    f.funnel.missing_frames,
+                    f.funnel.no_extension,
                 ]
                 .map(|v| v as f64)
                 .to_vec()
@@ -233,13 +233,13 @@ fn funnel(md: &mut String, r: &Report) {
             "| {name} | {} | {:.2} | {} | {} | {} | {} | {} | {} | {} | {} ({}) | {} ({}) |",
             f.recordings,
             f.hours,
-            f.candidates,
-            f.no_extension,
-            f.missing_frames,
-            f.unstable_envelope,
-            f.stationary,
-            f.silence,
-            f.kept,
+            f.funnel.candidates,
+            f.funnel.no_extension,
+            f.funnel.missing_frames,
+            f.funnel.unstable_envelope,
+            f.funnel.stationary,
+            f.funnel.silence,
+            f.funnel.kept,
             f.train.windows,
             f.train.recordings,
             f.test.windows,
@@ -257,8 +257,8 @@ fn funnel(md: &mut String, r: &Report) {
     let _ = writeln!(
         md,
         "\nKept {:.1} % of candidates, test {:.1} % of kept. The paper: {PAPER_CANDIDATES} → {PAPER_KEPT} ({:.1} %), {PAPER_TRAIN} train / {PAPER_TEST} test ({:.1} %).\n",
-        share(t.kept, t.candidates),
-        share(t.test.windows, t.kept),
+        share(t.funnel.kept, t.funnel.candidates),
+        share(t.test.windows, t.funnel.kept),
         share(PAPER_KEPT, PAPER_CANDIDATES),
         share(PAPER_TEST, PAPER_KEPT)
     );
