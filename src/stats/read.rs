@@ -367,19 +367,22 @@ impl std::fmt::Display for Problem {
 /// The first thing wrong with a window's 34 × 123 features: every value
 /// finite, and every one of the 41 stored directions (7 bones, 4 palm axes,
 /// 30 finger bones) of unit length.
+/// One pass over the window (this runs on every window of the build); a
+/// non-finite value anywhere wins over a non-unit direction before it.
 fn window_problem(window: &[f32]) -> Option<Problem> {
-    if window.iter().any(|v| !v.is_finite()) {
-        return Some(Problem::NonFinite);
-    }
+    let mut non_unit = None;
     for (frame, features) in window.chunks_exact(FEATURE_DIM).enumerate() {
         for (dir, d) in features.chunks_exact(3).enumerate() {
+            if !(d[0].is_finite() && d[1].is_finite() && d[2].is_finite()) {
+                return Some(Problem::NonFinite);
+            }
             let length = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
-            if (length - 1.0).abs() > UNIT_TOLERANCE {
-                return Some(Problem::NonUnit((frame, dir, length)));
+            if non_unit.is_none() && (length - 1.0).abs() > UNIT_TOLERANCE {
+                non_unit = Some(Problem::NonUnit((frame, dir, length)));
             }
         }
     }
-    None
+    non_unit
 }
 
 /// [`check_motion`] over many shards in parallel; `sample[k]` lists the
@@ -421,6 +424,9 @@ mod tests {
             window_problem(&w).unwrap().to_string(),
             "frame 2: direction 11 (features 33-35) has length 0.5"
         );
+        // A NaN after the non-unit direction still makes it non-finite.
+        w[30 * FEATURE_DIM + 4] = f32::NAN;
+        assert!(matches!(window_problem(&w), Some(Problem::NonFinite)));
         w[7] = f32::NAN;
         assert!(matches!(window_problem(&w), Some(Problem::NonFinite)));
         let codes = codes(vec!["b".into(), "a".into(), "b".into()]);
