@@ -603,9 +603,9 @@ fn workspace(windows: &Windows, thresholds: &[u32], config: &StatsConfig) -> (Ve
     let cells: usize = axes.iter().map(|a| a.cells).product();
     let mut union = vec![false; cells];
     let mut volumes = Vec::new();
-    for c in 0..windows.corpora.len() {
+    for (c, &threshold) in thresholds.iter().enumerate() {
         let grid = coverage::count(&axes, &[0, 1, 2], boxes_m(windows, Some(c)));
-        let support = grid.support(thresholds[c]);
+        let support = grid.support(threshold);
         let n = support.iter().filter(|&&s| s).count();
         volumes.push(n as f64 * grid.cell_size());
         union.iter_mut().zip(&support).for_each(|(u, &s)| *u |= s);
