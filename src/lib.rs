@@ -8,7 +8,7 @@
 //! [`motion_file`] stores and [`check`] measures. [`scan`] and [`split`]
 //! list and split the releases; [`build`] cuts windows into shards; the
 //! consumers of the shards are [`stats`] (the report) and [`compare`] (two
-//! builds side by side).
+//! builds side by side); [`retarget`] puts motion files on robots.
 
 pub mod array;
 pub mod atomic;
@@ -25,6 +25,7 @@ pub mod npz;
 pub mod parquet_file;
 pub mod pickle;
 pub mod resample;
+pub mod retarget;
 pub mod scan;
 pub mod skeleton;
 pub mod smplx;

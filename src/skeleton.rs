@@ -80,6 +80,11 @@ pub enum Side {
 impl Side {
     pub const BOTH: [Side; 2] = [Side::Left, Side::Right];
 
+    /// `left` or `right`.
+    pub fn name(self) -> &'static str {
+        ["left", "right"][self as usize]
+    }
+
     pub fn wrist(self) -> usize {
         [LEFT_WRIST, RIGHT_WRIST][self as usize]
     }

@@ -6,6 +6,7 @@ mod check_representation;
 mod convert;
 mod demo;
 mod inspect;
+mod retarget;
 mod scan;
 mod split;
 mod stats;
@@ -76,6 +77,10 @@ enum Command {
     /// Show what differs between two builds: config, inputs, funnel, shard
     /// checksums and per-corpus statistics.
     Compare(stats::CompareArgs),
+    /// Put a motion file on a robot (G1, GR3, Reachy2 or the demo robot):
+    /// one QP per control tick with a soft wrist box and hard joint,
+    /// velocity and self-collision limits.
+    Retarget(retarget::RetargetArgs),
     /// Run the pipeline on synthetic corpora it writes first (synth, scan,
     /// split, build), reusing what an earlier run over the same directory made.
     Demo(demo::DemoArgs),
@@ -187,6 +192,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Merge(args) => build::run_merge(args),
         Command::Stats(args) => stats::run(args),
         Command::Compare(args) => stats::run_compare(args),
+        Command::Retarget(args) => retarget::run(args),
         Command::Demo(args) => demo::run(args),
     }?;
     Ok(ExitCode::SUCCESS)

@@ -1,0 +1,497 @@
+//! Robot kinematics from a URDF: the links a retargeting profile names, the
+//! joints between them and the profile's base link, forward kinematics of
+//! those links and the Jacobians of points on them, all in the base link's
+//! frame.
+//!
+//! Only the part of the tree between the base and the named links is kept.
+//! Movable joints on those paths that are not variables stay at zero (a G1's
+//! waist when the base is its torso is not on any path; a joint that is, and
+//! that the profile does not list, is frozen). URDF conventions: a joint's
+//! child frame is `parent · origin(xyz, rpy) · motion(q)`, rpy is fixed-axis
+//! roll-pitch-yaw (R = Rz·Ry·Rx), the axis is in the joint frame.
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+use nalgebra::{Matrix3, Rotation3, Unit, Vector3};
+
+/// Why a URDF cannot serve a profile.
+#[derive(Debug, thiserror::Error)]
+pub enum KinematicsError {
+    #[error("{path}: cannot read the URDF: {message}")]
+    Read { path: PathBuf, message: String },
+    #[error("{path}: no link `{link}` (the profile names it as {role})")]
+    NoLink {
+        path: PathBuf,
+        link: String,
+        role: String,
+    },
+    #[error("{path}: no joint `{joint}` (the profile lists it as a variable)")]
+    NoJoint { path: PathBuf, joint: String },
+    #[error("{path}: link `{link}` is not below the base link `{base}`")]
+    NotBelowBase {
+        path: PathBuf,
+        link: String,
+        base: String,
+    },
+    #[error("{path}: joint `{joint}` is not between the base `{base}` and any profile link")]
+    VariableOffPath {
+        path: PathBuf,
+        joint: String,
+        base: String,
+    },
+    #[error("{path}: joint `{joint}` is {kind}; only revolute, continuous, prismatic and fixed joints can be on an arm")]
+    UnsupportedJoint {
+        path: PathBuf,
+        joint: String,
+        kind: String,
+    },
+    #[error("{path}: joint `{joint}`: {message}")]
+    BadJoint {
+        path: PathBuf,
+        joint: String,
+        message: String,
+    },
+    #[error("{path}: link `{link}` is the child of two joints")]
+    TwoParents { path: PathBuf, link: String },
+    #[error("{path}: {count} variables; at most 64 are supported")]
+    TooManyVariables { path: PathBuf, count: usize },
+}
+
+/// A rigid transform: `x ↦ rotation · x + translation`, metres.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Pose {
+    pub rotation: Matrix3<f64>,
+    pub translation: Vector3<f64>,
+}
+
+impl Pose {
+    pub const IDENTITY: Pose = Pose {
+        rotation: Matrix3::new(1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0),
+        translation: Vector3::new(0.0, 0.0, 0.0),
+    };
+
+    /// `self · other`.
+    pub fn compose(&self, other: &Pose) -> Pose {
+        Pose {
+            rotation: self.rotation * other.rotation,
+            translation: self.rotation * other.translation + self.translation,
+        }
+    }
+
+    /// The image of a point given in this pose's local frame.
+    pub fn apply(&self, point: &Vector3<f64>) -> Vector3<f64> {
+        self.rotation * point + self.translation
+    }
+}
+
+/// A joint the retargeting moves.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Variable {
+    pub name: String,
+    /// Range from the URDF (radians, or metres for a prismatic joint);
+    /// ±∞ for a continuous joint.
+    pub lower: f64,
+    pub upper: f64,
+    /// The URDF's velocity limit (rad/s or m/s), `None` where it gives none.
+    pub velocity: Option<f64>,
+    pub prismatic: bool,
+}
+
+#[derive(Debug, Clone, Copy)]
+enum Motion {
+    Fixed,
+    Revolute { axis: Vector3<f64>, variable: usize },
+    Prismatic { axis: Vector3<f64>, variable: usize },
+}
+
+/// One kept link: its parent among the kept frames (the base has none), the
+/// fixed transform of the joint that leads to it, and that joint's motion.
+#[derive(Debug, Clone)]
+struct Frame {
+    parent: Option<usize>,
+    origin: Pose,
+    motion: Motion,
+    /// Bit j set: variable j moves this frame.
+    depends: u64,
+}
+
+/// The kinematic tree between a base link and the links a profile names.
+#[derive(Debug, Clone)]
+pub struct Kinematics {
+    frames: Vec<Frame>,
+    names: HashMap<String, usize>,
+    variables: Vec<Variable>,
+    /// The frame each variable's joint moves (its child link).
+    variable_frame: Vec<usize>,
+}
+
+/// Index of a kept link in [`Kinematics::forward`]'s output.
+pub type FrameId = usize;
+
+impl Kinematics {
+    /// Reads `path` and keeps the tree from `base` to `links` (each with the
+    /// role it plays, for error messages); `variables` are joint names in
+    /// the order of the configuration vector.
+    pub fn from_urdf(
+        path: &Path,
+        base: &str,
+        links: &[(&str, String)],
+        variables: &[&str],
+    ) -> Result<Kinematics, KinematicsError> {
+        let text = std::fs::read_to_string(path).map_err(|e| KinematicsError::Read {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })?;
+        Self::from_urdf_str(&text, path, base, links, variables)
+    }
+
+    /// As [`Kinematics::from_urdf`], from URDF text; `path` names it in errors.
+    pub fn from_urdf_str(
+        text: &str,
+        path: &Path,
+        base: &str,
+        links: &[(&str, String)],
+        variables: &[&str],
+    ) -> Result<Kinematics, KinematicsError> {
+        let robot = urdf_rs::read_from_string(text).map_err(|e| KinematicsError::Read {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })?;
+        Builder::new(&robot, path)?.build(base, links, variables)
+    }
+
+    /// The variables, in configuration order.
+    pub fn variables(&self) -> &[Variable] {
+        &self.variables
+    }
+
+    /// The kept frame of a link.
+    pub fn frame(&self, link: &str) -> Option<FrameId> {
+        self.names.get(link).copied()
+    }
+
+    /// Number of kept frames.
+    pub fn frame_count(&self) -> usize {
+        self.frames.len()
+    }
+
+    /// Poses of every kept frame in the base frame at configuration `q`
+    /// (one value per variable), written into `poses`.
+    pub fn forward(&self, q: &[f64], poses: &mut Vec<Pose>) {
+        assert_eq!(q.len(), self.variables.len(), "one value per variable");
+        poses.clear();
+        for frame in &self.frames {
+            let local = match frame.motion {
+                Motion::Fixed => frame.origin,
+                Motion::Revolute { axis, variable } => {
+                    let turn = Rotation3::from_axis_angle(&Unit::new_unchecked(axis), q[variable]);
+                    Pose {
+                        rotation: frame.origin.rotation * turn.matrix(),
+                        translation: frame.origin.translation,
+                    }
+                }
+                Motion::Prismatic { axis, variable } => Pose {
+                    rotation: frame.origin.rotation,
+                    translation: frame.origin.translation
+                        + frame.origin.rotation * axis * q[variable],
+                },
+            };
+            let pose = match frame.parent {
+                None => local,
+                Some(parent) => poses[parent].compose(&local),
+            };
+            poses.push(pose);
+        }
+    }
+
+    /// Jacobian of a point fixed to `frame` (given in the base frame, at the
+    /// poses `forward` returned): column j = ∂point/∂q_j, in metres per unit
+    /// of variable j. `out` gets one column per variable.
+    pub fn point_jacobian(
+        &self,
+        poses: &[Pose],
+        frame: FrameId,
+        point: &Vector3<f64>,
+        out: &mut [Vector3<f64>],
+    ) {
+        out.fill(Vector3::zeros());
+        for j in self.moving(frame) {
+            let (axis, origin, prismatic) = self.joint_axis(poses, j);
+            out[j] = if prismatic {
+                axis
+            } else {
+                axis.cross(&(point - origin))
+            };
+        }
+    }
+
+    /// Angular Jacobian of `frame`: column j = the frame's angular velocity
+    /// per unit rate of variable j, in the base frame.
+    pub fn angular_jacobian(&self, poses: &[Pose], frame: FrameId, out: &mut [Vector3<f64>]) {
+        out.fill(Vector3::zeros());
+        for j in self.moving(frame) {
+            let (axis, _, prismatic) = self.joint_axis(poses, j);
+            if !prismatic {
+                out[j] = axis;
+            }
+        }
+    }
+
+    /// The variables that move `frame`.
+    fn moving(&self, frame: FrameId) -> impl Iterator<Item = usize> {
+        let depends = self.frames[frame].depends;
+        (0..self.variables.len()).filter(move |&j| depends & (1 << j) != 0)
+    }
+
+    /// World axis, world anchor and kind of variable `j`'s joint. The axis
+    /// is fixed in the child frame, so the child's rotation carries it.
+    fn joint_axis(&self, poses: &[Pose], j: usize) -> (Vector3<f64>, Vector3<f64>, bool) {
+        let child = self.variable_frame[j];
+        let pose = &poses[child];
+        match self.frames[child].motion {
+            Motion::Revolute { axis, .. } => (pose.rotation * axis, pose.translation, false),
+            Motion::Prismatic { axis, .. } => (pose.rotation * axis, pose.translation, true),
+            Motion::Fixed => unreachable!("a variable's frame has a moving joint"),
+        }
+    }
+}
+
+/// The URDF's joints indexed by child link, for walking up from a link.
+struct Builder<'a> {
+    path: &'a Path,
+    links: HashMap<&'a str, ()>,
+    parent_joint: HashMap<&'a str, &'a urdf_rs::Joint>,
+}
+
+impl<'a> Builder<'a> {
+    fn new(robot: &'a urdf_rs::Robot, path: &'a Path) -> Result<Builder<'a>, KinematicsError> {
+        let mut parent_joint = HashMap::new();
+        for joint in &robot.joints {
+            if parent_joint
+                .insert(joint.child.link.as_str(), joint)
+                .is_some()
+            {
+                return Err(KinematicsError::TwoParents {
+                    path: path.to_path_buf(),
+                    link: joint.child.link.clone(),
+                });
+            }
+        }
+        let mut links: HashMap<&str, ()> =
+            robot.links.iter().map(|l| (l.name.as_str(), ())).collect();
+        for joint in &robot.joints {
+            links.insert(joint.parent.link.as_str(), ());
+            links.insert(joint.child.link.as_str(), ());
+        }
+        Ok(Builder {
+            path,
+            links,
+            parent_joint,
+        })
+    }
+
+    /// Joints from `base` down to `link`, base side first.
+    fn path_to(&self, base: &str, link: &str) -> Result<Vec<&'a urdf_rs::Joint>, KinematicsError> {
+        let mut joints = Vec::new();
+        let mut at = link;
+        while at != base {
+            match self.parent_joint.get(at) {
+                Some(joint) => {
+                    joints.push(*joint);
+                    at = joint.parent.link.as_str();
+                }
+                None => {
+                    return Err(KinematicsError::NotBelowBase {
+                        path: self.path.to_path_buf(),
+                        link: link.to_string(),
+                        base: base.to_string(),
+                    })
+                }
+            }
+            if joints.len() > self.parent_joint.len() {
+                // A cycle in the joint graph: report it as not reaching the base.
+                return Err(KinematicsError::NotBelowBase {
+                    path: self.path.to_path_buf(),
+                    link: link.to_string(),
+                    base: base.to_string(),
+                });
+            }
+        }
+        joints.reverse();
+        Ok(joints)
+    }
+
+    fn build(
+        &self,
+        base: &str,
+        links: &[(&str, String)],
+        variables: &[&str],
+    ) -> Result<Kinematics, KinematicsError> {
+        let path = self.path.to_path_buf();
+        if !self.links.contains_key(base) {
+            return Err(KinematicsError::NoLink {
+                path,
+                link: base.to_string(),
+                role: "the base".into(),
+            });
+        }
+        if variables.len() > 64 {
+            return Err(KinematicsError::TooManyVariables {
+                path,
+                count: variables.len(),
+            });
+        }
+        let variable_index: HashMap<&str, usize> =
+            variables.iter().enumerate().map(|(i, v)| (*v, i)).collect();
+        let mut frames = vec![Frame {
+            parent: None,
+            origin: Pose::IDENTITY,
+            motion: Motion::Fixed,
+            depends: 0,
+        }];
+        let mut names = HashMap::from([(base.to_string(), 0)]);
+        let mut slots: Vec<Option<(Variable, usize)>> = vec![None; variables.len()];
+        for (link, role) in links {
+            if !self.links.contains_key(link) {
+                return Err(KinematicsError::NoLink {
+                    path,
+                    link: link.to_string(),
+                    role: role.clone(),
+                });
+            }
+            let mut parent = 0;
+            for joint in self.path_to(base, link)? {
+                let child = joint.child.link.as_str();
+                if let Some(&known) = names.get(child) {
+                    parent = known;
+                    continue;
+                }
+                let (motion, variable) = self.motion(joint, &variable_index)?;
+                let mut depends = frames[parent].depends;
+                if let Some(j) = variable {
+                    depends |= 1 << j;
+                }
+                frames.push(Frame {
+                    parent: Some(parent),
+                    origin: origin(joint),
+                    motion,
+                    depends,
+                });
+                parent = frames.len() - 1;
+                names.insert(child.to_string(), parent);
+                if let Some(j) = variable {
+                    slots[j] = Some((self.variable(joint)?, parent));
+                }
+            }
+        }
+        let mut kept = Vec::with_capacity(variables.len());
+        let mut variable_frame = Vec::with_capacity(variables.len());
+        for (name, slot) in variables.iter().zip(slots) {
+            match slot {
+                Some((variable, frame)) => {
+                    kept.push(variable);
+                    variable_frame.push(frame);
+                }
+                None if self.parent_joint.values().any(|j| j.name == *name) => {
+                    return Err(KinematicsError::VariableOffPath {
+                        path,
+                        joint: name.to_string(),
+                        base: base.to_string(),
+                    })
+                }
+                None => {
+                    return Err(KinematicsError::NoJoint {
+                        path,
+                        joint: name.to_string(),
+                    })
+                }
+            }
+        }
+        Ok(Kinematics {
+            frames,
+            names,
+            variables: kept,
+            variable_frame,
+        })
+    }
+
+    /// The motion of a joint on a kept path: a variable's own, or fixed for
+    /// a fixed joint and a movable one the profile does not list.
+    fn motion(
+        &self,
+        joint: &urdf_rs::Joint,
+        variables: &HashMap<&str, usize>,
+    ) -> Result<(Motion, Option<usize>), KinematicsError> {
+        use urdf_rs::JointType;
+        let variable = variables.get(joint.name.as_str()).copied();
+        let kind = match joint.joint_type {
+            JointType::Fixed => return Ok((Motion::Fixed, None)),
+            JointType::Revolute | JointType::Continuous => false,
+            JointType::Prismatic => true,
+            JointType::Floating | JointType::Planar | JointType::Spherical => {
+                return Err(KinematicsError::UnsupportedJoint {
+                    path: self.path.to_path_buf(),
+                    joint: joint.name.clone(),
+                    kind: format!("{:?}", joint.joint_type).to_lowercase(),
+                })
+            }
+        };
+        let Some(variable) = variable else {
+            return Ok((Motion::Fixed, None));
+        };
+        let axis = Vector3::from(*joint.axis.xyz);
+        let norm = axis.norm();
+        if !(norm.is_finite() && norm > 1e-9) {
+            return Err(KinematicsError::BadJoint {
+                path: self.path.to_path_buf(),
+                joint: joint.name.clone(),
+                message: format!("axis {:?} has no direction", *joint.axis.xyz),
+            });
+        }
+        let axis = axis / norm;
+        let motion = if kind {
+            Motion::Prismatic { axis, variable }
+        } else {
+            Motion::Revolute { axis, variable }
+        };
+        Ok((motion, Some(variable)))
+    }
+}
+
+impl Builder<'_> {
+    /// A variable's name, range and velocity limit; a range that is empty
+    /// or not a number is an error.
+    fn variable(&self, joint: &urdf_rs::Joint) -> Result<Variable, KinematicsError> {
+        let limit = &joint.limit;
+        let (lower, upper) = if joint.joint_type == urdf_rs::JointType::Continuous {
+            (f64::NEG_INFINITY, f64::INFINITY)
+        } else {
+            (limit.lower, limit.upper)
+        };
+        if lower.is_nan() || upper.is_nan() || lower > upper {
+            return Err(KinematicsError::BadJoint {
+                path: self.path.to_path_buf(),
+                joint: joint.name.clone(),
+                message: format!("limits lower {lower} > upper {upper}"),
+            });
+        }
+        Ok(Variable {
+            name: joint.name.clone(),
+            lower,
+            upper,
+            velocity: (limit.velocity.is_finite() && limit.velocity > 0.0)
+                .then_some(limit.velocity),
+            prismatic: joint.joint_type == urdf_rs::JointType::Prismatic,
+        })
+    }
+}
+
+/// The transform of a joint's `<origin>`.
+fn origin(joint: &urdf_rs::Joint) -> Pose {
+    let [roll, pitch, yaw] = *joint.origin.rpy;
+    Pose {
+        rotation: *Rotation3::from_euler_angles(roll, pitch, yaw).matrix(),
+        translation: Vector3::from(*joint.origin.xyz),
+    }
+}
