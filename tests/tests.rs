@@ -10,6 +10,7 @@ mod cli;
 mod common;
 mod oracle;
 mod representation;
+mod retarget;
 mod samples;
 mod scan_split;
 mod schemas;

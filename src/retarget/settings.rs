@@ -47,6 +47,11 @@ pub struct Settings {
     /// Steps for the first tick, which starts from the neutral pose without
     /// a velocity limit.
     pub initial_iterations: usize,
+    /// Largest change of any joint in one Gauss–Newton step, radians: a
+    /// trust region, so that a far target (the first tick, an unreachable
+    /// box) is approached in steps the linearisation holds for instead of
+    /// one leap into a poor local optimum.
+    pub trust_region_rad: f64,
 }
 
 impl Default for Settings {
@@ -65,6 +70,7 @@ impl Default for Settings {
             collision_detect_m: 0.5,
             iterations: 2,
             initial_iterations: 30,
+            trust_region_rad: 0.25,
         }
     }
 }
@@ -84,6 +90,7 @@ impl Settings {
             ("collision_gain", self.collision_gain),
             ("collision_margin_m", self.collision_margin_m),
             ("collision_detect_m", self.collision_detect_m),
+            ("trust_region_rad", self.trust_region_rad),
         ];
         for (name, value) in values {
             if !(value.is_finite() && value >= 0.0) {
@@ -94,6 +101,9 @@ impl Settings {
             return Err("settings.damping and settings.posture_cost are both 0: \
                         the QP needs one of them to stay strictly convex"
                 .into());
+        }
+        if self.trust_region_rad <= 0.0 {
+            return Err("settings.trust_region_rad must be > 0".into());
         }
         if self.slack_weight <= 0.0 {
             return Err("settings.slack_weight must be > 0".into());

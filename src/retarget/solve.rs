@@ -11,8 +11,8 @@
 //!   ‖(Δq taken this tick) − (previous tick's step)‖²;
 //! - ½Λ‖s‖² + ρ·Σs on the slacks.
 //!
-//! Constraints: joint ranges and the per-tick velocity budget as bounds on
-//! Δq (exact, the joints are the variables); the box faces J_w Δq − s ≤ b
+//! Constraints: joint ranges, the per-tick velocity budget and a per-step
+//! trust region as bounds on Δq (exact, the joints are the variables); the box faces J_w Δq − s ≤ b
 //! with s ≥ 0; linearised capsule distances −n̂ᵀ(J_b − J_a)Δq ≤
 //! γ·max(d − d_min, 0) for pairs closer than the detection distance. Δq = 0,
 //! s large enough is always feasible, so the QP always has a solution: an
@@ -207,8 +207,15 @@ impl<'p> Retargeter<'p> {
         }
         for (j, variable) in kin.variables().iter().enumerate() {
             let budget = profile.velocity[j] * step.budget_s;
-            let lower = (variable.lower - q[j]).max(-budget - taken[j]).min(0.0);
-            let upper = (variable.upper - q[j]).min(budget - taken[j]).max(0.0);
+            let trust = settings.trust_region_rad;
+            let lower = (variable.lower - q[j])
+                .max(-budget - taken[j])
+                .max(-trust)
+                .min(0.0);
+            let upper = (variable.upper - q[j])
+                .min(budget - taken[j])
+                .min(trust)
+                .max(0.0);
             self.qp.set_bounds(j, lower, upper);
         }
         if let Some(workspace) = workspace {
