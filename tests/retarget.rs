@@ -158,7 +158,11 @@ fn sample_motions(test: &str, dir: &Path) -> Option<Vec<(&'static str, PathBuf)>
         let (file, target) = (file.to_str().unwrap(), motion.to_str().unwrap());
         args.extend([file, "--out", target]);
         let output = gestadapt(&args);
-        assert!(output.status.success(), "{}", String::from_utf8_lossy(&output.stderr));
+        assert!(
+            output.status.success(),
+            "{}",
+            String::from_utf8_lossy(&output.stderr)
+        );
         out.push((name, motion));
     }
     Some(out)
@@ -187,14 +191,25 @@ fn shrunk_envelope(motion: &Path, share: f64) -> String {
 }
 
 /// Runs `retarget --json` and returns the summary.
-fn retarget(robot: &str, urdf: Option<&Path>, motion: &Path, out: &Path, extra: &[&str]) -> serde_json::Value {
+fn retarget(
+    robot: &str,
+    urdf: Option<&Path>,
+    motion: &Path,
+    out: &Path,
+    extra: &[&str],
+) -> serde_json::Value {
     let mut args = vec!["retarget", "--robot", robot, "--json"];
     let urdf_text;
     if let Some(urdf) = urdf {
         urdf_text = urdf.to_str().unwrap().to_string();
         args.extend(["--urdf", &urdf_text]);
     }
-    args.extend(["--motion", motion.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    args.extend([
+        "--motion",
+        motion.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
     args.extend(extra);
     json(&gestadapt(&args))
 }
@@ -220,11 +235,19 @@ fn assert_within_limits(label: &str, profile: &Profile, csv: &Path, rate_hz: f64
         assert_eq!(header[j + 1], v.name, "{label}");
         for (k, row) in rows.iter().enumerate() {
             let q = row[j + 1];
-            assert!(q >= v.lower - 1e-9 && q <= v.upper + 1e-9, "{label}: {} = {q} at tick {k}", v.name);
+            assert!(
+                q >= v.lower - 1e-9 && q <= v.upper + 1e-9,
+                "{label}: {} = {q} at tick {k}",
+                v.name
+            );
             if k > 0 {
                 let step = (q - rows[k - 1][j + 1]).abs();
                 let limit = profile.velocity[j] / rate_hz;
-                assert!(step <= limit + 1e-9, "{label}: {} moves {step} > {limit} at tick {k}", v.name);
+                assert!(
+                    step <= limit + 1e-9,
+                    "{label}: {} moves {step} > {limit} at tick {k}",
+                    v.name
+                );
             }
         }
     }
@@ -234,8 +257,12 @@ fn assert_within_limits(label: &str, profile: &Profile, csv: &Path, rate_hz: f64
 fn samples_keep_hard_limits_and_a_shrunk_box_lowers_the_violation() {
     let test = "samples_keep_hard_limits_and_a_shrunk_box_lowers_the_violation";
     let dir = tempfile::tempdir().unwrap();
-    let Some(motions) = sample_motions(test, dir.path()) else { return };
-    let Some(profiles) = real_profiles(test) else { return };
+    let Some(motions) = sample_motions(test, dir.path()) else {
+        return;
+    };
+    let Some(profiles) = real_profiles(test) else {
+        return;
+    };
     for (profile, urdf) in &profiles {
         for (name, motion) in &motions {
             let workspace = format!("--workspace={}", shrunk_envelope(motion, 0.5));
@@ -252,14 +279,24 @@ fn samples_keep_hard_limits_and_a_shrunk_box_lowers_the_violation() {
             }
             // Unconstrained, the wrists follow the human's directions and
             // leave a box half the envelope's size by centimetres.
-            let before = with["workspace_violation_before_cm"]["mean"].as_f64().unwrap();
-            let after = with["workspace_violation_after_cm"]["mean"].as_f64().unwrap();
+            let before = with["workspace_violation_before_cm"]["mean"]
+                .as_f64()
+                .unwrap();
+            let after = with["workspace_violation_after_cm"]["mean"]
+                .as_f64()
+                .unwrap();
             assert!(before > 2.0, "{label}: {before} cm before");
             // With it, the box holds wherever the velocity limit lets the
             // wrist get there in time (a few fast ticks stay outside).
-            assert!(after < 0.05 * before && after < 0.1, "{label}: {before} → {after} cm");
+            assert!(
+                after < 0.05 * before && after < 0.1,
+                "{label}: {before} → {after} cm"
+            );
             let outside = with["ticks_outside_box"].as_u64().unwrap() as f64;
-            assert!(outside < 0.05 * with["ticks"].as_f64().unwrap(), "{label}: {outside} ticks outside");
+            assert!(
+                outside < 0.05 * with["ticks"].as_f64().unwrap(),
+                "{label}: {outside} ticks outside"
+            );
             // Without a box the directions track closely (BEAT moves
             // smoothly; ZEGGS has fast swings the velocity cap lags behind).
             let error = without["direction_error_deg"]["mean"].as_f64().unwrap();
@@ -331,9 +368,17 @@ fn a_control_rate_resamples_and_keeps_the_velocity_limit_per_tick() {
     assert_eq!(header[0], "time_s");
     assert_eq!(rows.len(), 117);
     assert!((rows[116][0] - 116.0 / 60.0).abs() < 1e-12);
-    assert_within_limits("demo at 60 Hz", &demo_profile(), &out.join("trajectory.csv"), 60.0);
+    assert_within_limits(
+        "demo at 60 Hz",
+        &demo_profile(),
+        &out.join("trajectory.csv"),
+        60.0,
+    );
     let error = summary["direction_error_deg"]["mean"].as_f64().unwrap();
-    assert!(error < 2.0, "{error}° on a slow swing the demo robot can follow");
+    assert!(
+        error < 2.0,
+        "{error}° on a slow swing the demo robot can follow"
+    );
 }
 
 #[test]
@@ -366,7 +411,10 @@ fn the_parquet_trajectory_holds_the_csv_values_and_metadata() {
     }
     let summary: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
-    assert_eq!(summary["joints"].as_array().unwrap().len(), header.len() - 1);
+    assert_eq!(
+        summary["joints"].as_array().unwrap().len(),
+        header.len() - 1
+    );
 }
 
 #[test]
@@ -376,7 +424,10 @@ fn bad_input_gets_a_clear_error_and_an_unreachable_box_still_a_trajectory() {
     let mut motion = swing_motion(&motion_path);
     let run = |args: &[&str]| {
         let output = gestadapt(args);
-        (output.status.code(), String::from_utf8_lossy(&output.stderr).to_string())
+        (
+            output.status.code(),
+            String::from_utf8_lossy(&output.stderr).to_string(),
+        )
     };
     let out = dir.path().join("out");
     let (m, o) = (motion_path.to_str().unwrap(), out.to_str().unwrap());
@@ -385,24 +436,69 @@ fn bad_input_gets_a_clear_error_and_an_unreachable_box_still_a_trajectory() {
     motion.features[5][10] = f32::NAN;
     let nan_path = dir.path().join("nan.parquet");
     motion.write(&nan_path).unwrap();
-    let (code, stderr) = run(&["retarget", "--robot", "demo", "--motion", nan_path.to_str().unwrap(), "--out", o]);
+    let (code, stderr) = run(&[
+        "retarget",
+        "--robot",
+        "demo",
+        "--motion",
+        nan_path.to_str().unwrap(),
+        "--out",
+        o,
+    ]);
     assert_eq!(code, Some(1), "{stderr}");
-    assert!(stderr.contains("nan.parquet: frame 5: feature 10 is NaN"), "{stderr}");
+    assert!(
+        stderr.contains("nan.parquet: frame 5: feature 10 is NaN"),
+        "{stderr}"
+    );
 
     // An empty box: exit 2, naming the bounds.
-    let (code, stderr) = run(&["retarget", "--robot", "demo", "--motion", m, "--out", o, "--workspace=0.5,0.1,-1,1,-1,1"]);
+    let (code, stderr) = run(&[
+        "retarget",
+        "--robot",
+        "demo",
+        "--motion",
+        m,
+        "--out",
+        o,
+        "--workspace=0.5,0.1,-1,1,-1,1",
+    ]);
     assert_eq!(code, Some(2), "{stderr}");
-    assert!(stderr.contains("workspace is empty: lx 0.5 > ux 0.1"), "{stderr}");
-    let (code, stderr) = run(&["retarget", "--robot", "demo", "--motion", m, "--out", o, "--workspace=1,2,3"]);
+    assert!(
+        stderr.contains("workspace is empty: lx 0.5 > ux 0.1"),
+        "{stderr}"
+    );
+    let (code, stderr) = run(&[
+        "retarget",
+        "--robot",
+        "demo",
+        "--motion",
+        m,
+        "--out",
+        o,
+        "--workspace=1,2,3",
+    ]);
     assert_eq!(code, Some(2), "{stderr}");
-    assert!(stderr.contains("needs 6 values lx,ux,ly,uy,lz,uz, found 3"), "{stderr}");
+    assert!(
+        stderr.contains("needs 6 values lx,ux,ly,uy,lz,uz, found 3"),
+        "{stderr}"
+    );
 
     // A box far to the left: unreachable, still a trajectory, the violation
     // reported and the hard limits kept.
-    let summary = retarget("demo", None, &motion_path, &out, &["--workspace=3,4,-0.2,0.2,0,0.5"]);
+    let summary = retarget(
+        "demo",
+        None,
+        &motion_path,
+        &out,
+        &["--workspace=3,4,-0.2,0.2,0,0.5"],
+    );
     assert_eq!(summary["ticks_outside_box"], summary["ticks"]);
-    let after = summary["workspace_violation_after_cm"]["mean"].as_f64().unwrap();
-    let before = summary["workspace_violation_before_cm"]["mean"].as_f64().unwrap();
+    let after = summary["workspace_violation_after_cm"]["mean"]
+        .as_f64()
+        .unwrap();
+    let before = summary["workspace_violation_before_cm"]["mean"]
+        .as_f64()
+        .unwrap();
     // The box starts 3 × 0.69 × 0.826 m = 1.71 m left of the spine, beyond
     // any reach: the wrists stay over a metre away, but strain towards it.
     assert!(after > 100.0 && after < before, "{before} → {after} cm");
@@ -412,27 +508,58 @@ fn bad_input_gets_a_clear_error_and_an_unreachable_box_still_a_trajectory() {
     // A URDF without a link the profile names: exit 2, naming both.
     let urdf = dir.path().join("renamed.urdf");
     std::fs::write(&urdf, DEMO_URDF.replace("\"left_palm\"", "\"left_hand\"")).unwrap();
-    let (code, stderr) = run(&["retarget", "--robot", "demo", "--urdf", urdf.to_str().unwrap(), "--motion", m, "--out", o]);
+    let (code, stderr) = run(&[
+        "retarget",
+        "--robot",
+        "demo",
+        "--urdf",
+        urdf.to_str().unwrap(),
+        "--motion",
+        m,
+        "--out",
+        o,
+    ]);
     assert_eq!(code, Some(2), "{stderr}");
-    assert!(stderr.contains("renamed.urdf: no link `left_palm` (the profile names it as the left palm)"), "{stderr}");
+    assert!(
+        stderr
+            .contains("renamed.urdf: no link `left_palm` (the profile names it as the left palm)"),
+        "{stderr}"
+    );
 
     // Not a URDF at all, an unknown robot, a real robot without --urdf.
-    let (code, stderr) = run(&["retarget", "--robot", "demo", "--urdf", m, "--motion", m, "--out", o]);
+    let (code, stderr) = run(&[
+        "retarget", "--robot", "demo", "--urdf", m, "--motion", m, "--out", o,
+    ]);
     assert_eq!(code, Some(2), "{stderr}");
-    assert!(stderr.contains("swing.parquet: cannot read the URDF"), "{stderr}");
+    assert!(
+        stderr.contains("swing.parquet: cannot read the URDF"),
+        "{stderr}"
+    );
     let (code, stderr) = run(&["retarget", "--robot", "atlas", "--motion", m, "--out", o]);
     assert_eq!(code, Some(2), "{stderr}");
-    assert!(stderr.contains("no robot profile `atlas` (built in: demo, g1, gr3, reachy2)"), "{stderr}");
+    assert!(
+        stderr.contains("no robot profile `atlas` (built in: demo, g1, gr3, reachy2)"),
+        "{stderr}"
+    );
     let (code, stderr) = run(&["retarget", "--robot", "g1", "--motion", m, "--out", o]);
     assert_eq!(code, Some(2), "{stderr}");
-    assert!(stderr.contains("--urdf is required for robot `g1`"), "{stderr}");
+    assert!(
+        stderr.contains("--urdf is required for robot `g1`"),
+        "{stderr}"
+    );
 }
 
 /// Writes configurations as a trajectory CSV (time_s, then joints).
 fn write_trajectory(path: &Path, profile: &Profile, configurations: &[Vec<f64>]) {
     let mut writer = csv::Writer::from_path(path).unwrap();
     let mut header = vec!["time_s".to_string()];
-    header.extend(profile.kinematics.variables().iter().map(|v| v.name.clone()));
+    header.extend(
+        profile
+            .kinematics
+            .variables()
+            .iter()
+            .map(|v| v.name.clone()),
+    );
     writer.write_record(&header).unwrap();
     for (k, q) in configurations.iter().enumerate() {
         let mut record = vec![(k as f64 / 15.0).to_string()];
@@ -443,18 +570,35 @@ fn write_trajectory(path: &Path, profile: &Profile, configurations: &[Vec<f64>])
 }
 
 /// `scripts/replay_mujoco.py` on `model`: its JSON output.
-fn replay(model: &Path, trajectory: &Path, base: &str, bodies: &[String], out: &Path) -> serde_json::Value {
+fn replay(
+    model: &Path,
+    trajectory: &Path,
+    base: &str,
+    bodies: &[String],
+    out: &Path,
+) -> serde_json::Value {
     let output = Command::new("python3")
         .arg(root().join("scripts/replay_mujoco.py"))
         .arg("--model")
         .arg(model)
         .arg("--trajectory")
         .arg(trajectory)
-        .args(["--base", base, "--bodies", &bodies.join(","), "--jacobians", "--out"])
+        .args([
+            "--base",
+            base,
+            "--bodies",
+            &bodies.join(","),
+            "--jacobians",
+            "--out",
+        ])
         .arg(out)
         .output()
         .expect("python3 runs");
-    assert!(output.status.success(), "{}", String::from_utf8_lossy(&output.stderr));
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
     serde_json::from_slice(&std::fs::read(out).unwrap()).unwrap()
 }
 
@@ -468,18 +612,29 @@ fn fk_and_jacobians_match_mujoco_on_the_real_robots() {
     if !python_has(test, &["mujoco", "numpy"]) {
         return;
     }
-    let Some(profiles) = real_profiles(test) else { return };
+    let Some(profiles) = real_profiles(test) else {
+        return;
+    };
     let dir = tempfile::tempdir().unwrap();
     let mut configurations = Configurations(11);
     for ((profile, urdf), mjcf) in profiles.iter().zip(MJCF) {
-        let Some(mjcf) = shared(test, mjcf) else { return };
+        let Some(mjcf) = shared(test, mjcf) else {
+            return;
+        };
         let qs: Vec<Vec<f64>> = (0..12).map(|_| configurations.next(profile)).collect();
         let trajectory = dir.path().join(format!("{}.csv", profile.name));
         write_trajectory(&trajectory, profile, &qs);
         let (raw, _) = RawProfile::find(&profile.name).unwrap();
         let link_names: Vec<String> = [&raw.left, &raw.right]
             .iter()
-            .flat_map(|a| [a.shoulder.clone(), a.elbow.clone(), a.wrist.clone(), a.palm.clone()])
+            .flat_map(|a| {
+                [
+                    a.shoulder.clone(),
+                    a.elbow.clone(),
+                    a.wrist.clone(),
+                    a.palm.clone(),
+                ]
+            })
             .collect();
         // The MJCF merges fixed links into their parents (G1's rubber hands),
         // so it is compared on the moving links; MuJoCo's own URDF import
@@ -505,24 +660,50 @@ fn fk_and_jacobians_match_mujoco_on_the_real_robots() {
                     // agree with each other to ~6e-7 m).
                     let position = vector(&body["position"]);
                     let error = (position - at[id].translation).norm();
-                    assert!(error < 1e-4, "{} {name} at config {k}: {error} m", profile.name);
-                    let rotation = Matrix3::from_fn(|r, c| body["rotation"][r][c].as_f64().unwrap());
-                    let angle = (rotation.transpose() * at[id].rotation - Matrix3::identity()).norm();
-                    assert!(angle < 1e-4, "{} {name} at config {k}: rotation off by {angle}", profile.name);
+                    assert!(
+                        error < 1e-4,
+                        "{} {name} at config {k}: {error} m",
+                        profile.name
+                    );
+                    let rotation =
+                        Matrix3::from_fn(|r, c| body["rotation"][r][c].as_f64().unwrap());
+                    let angle =
+                        (rotation.transpose() * at[id].rotation - Matrix3::identity()).norm();
+                    assert!(
+                        angle < 1e-4,
+                        "{} {name} at config {k}: rotation off by {angle}",
+                        profile.name
+                    );
                     // Jacobians of the body origin, one column per variable.
                     let jacobian = &frame["jacobians"][name.as_str()];
                     let mut linear = vec![Vector3::zeros(); n];
                     let mut angular = vec![Vector3::zeros(); n];
-                    profile.kinematics.point_jacobian(&at, id, &at[id].translation, &mut linear);
+                    profile
+                        .kinematics
+                        .point_jacobian(&at, id, &at[id].translation, &mut linear);
                     profile.kinematics.angular_jacobian(&at, id, &mut angular);
                     for j in 0..n {
-                        let column = |key: &str| Vector3::from_fn(|r, _| jacobian[key][r][j].as_f64().unwrap());
-                        let (dl, da) = ((column("linear") - linear[j]).norm(), (column("angular") - angular[j]).norm());
-                        assert!(dl < 1e-4 && da < 1e-4, "{} {name} joint {j} at config {k}: {dl}, {da}", profile.name);
+                        let column = |key: &str| {
+                            Vector3::from_fn(|r, _| jacobian[key][r][j].as_f64().unwrap())
+                        };
+                        let (dl, da) = (
+                            (column("linear") - linear[j]).norm(),
+                            (column("angular") - angular[j]).norm(),
+                        );
+                        assert!(
+                            dl < 1e-4 && da < 1e-4,
+                            "{} {name} joint {j} at config {k}: {dl}, {da}",
+                            profile.name
+                        );
                     }
                 }
             }
-            assert_eq!(from_urdf["limit_violations"].as_object().map_or(0, |m| m.len()), 0);
+            assert_eq!(
+                from_urdf["limit_violations"]
+                    .as_object()
+                    .map_or(0, |m| m.len()),
+                0
+            );
         }
     }
 }
@@ -534,17 +715,37 @@ fn mujoco_finds_no_limit_violation_in_a_retargeted_sample() {
         return;
     }
     let dir = tempfile::tempdir().unwrap();
-    let Some(motions) = sample_motions(test, dir.path()) else { return };
-    let Some(profiles) = real_profiles(test) else { return };
-    let Some(mjcf) = shared(test, MJCF[1]) else { return };
+    let Some(motions) = sample_motions(test, dir.path()) else {
+        return;
+    };
+    let Some(profiles) = real_profiles(test) else {
+        return;
+    };
+    let Some(mjcf) = shared(test, MJCF[1]) else {
+        return;
+    };
     let (profile, urdf) = &profiles[1];
     let out = dir.path().join("gr3");
-    let summary = retarget(&profile.name, Some(urdf), &motions[0].1, &out, &["--rate", "50"]);
+    let summary = retarget(
+        &profile.name,
+        Some(urdf),
+        &motions[0].1,
+        &out,
+        &["--rate", "50"],
+    );
     let (raw, _) = RawProfile::find("gr3").unwrap();
     let bodies = vec![raw.left.wrist.clone(), raw.right.wrist.clone()];
-    let replayed = replay(&mjcf, &out.join("trajectory.parquet"), &raw.base, &bodies, &dir.path().join("replay.json"));
+    let replayed = replay(
+        &mjcf,
+        &out.join("trajectory.parquet"),
+        &raw.base,
+        &bodies,
+        &dir.path().join("replay.json"),
+    );
     // MuJoCo's own joint ranges (from the MJCF, not our URDF reading).
-    let violations = replayed["limit_violations"].as_object().map_or(0, |m| m.len());
+    let violations = replayed["limit_violations"]
+        .as_object()
+        .map_or(0, |m| m.len());
     assert_eq!(violations, 0, "{}", replayed["limit_violations"]);
     let frames = replayed["frames"].as_array().unwrap();
     assert_eq!(frames.len() as u64, summary["ticks"].as_u64().unwrap());

@@ -606,10 +606,26 @@ fn demo_runs_every_stage_then_reuses_what_is_done() {
     assert!(std::fs::read_to_string(&report)
         .unwrap()
         .contains("**Integrity: OK.**"));
+    // Then a synthetic BEAT take goes onto the demo robot, inside a box half
+    // its wrist envelope (kept in the motion file's metadata).
+    assert!(first.contains("retarget made"), "{first}");
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("retarget/summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["robot"], "demo");
+    assert_eq!(summary["hard_limit_violations"], 0);
+    assert_eq!(summary["workspace"]["source"], "motion file");
+    let before = summary["workspace_violation_before_cm"]["mean"]
+        .as_f64()
+        .unwrap();
+    let after = summary["workspace_violation_after_cm"]["mean"]
+        .as_f64()
+        .unwrap();
+    assert!(after < 0.2 * before, "{before} → {after} cm");
+    assert!(out.join("retarget/trajectory.csv").is_file());
 
     let second = run(&[]);
     assert!(!second.contains("made"), "{second}");
-    assert_eq!(second.matches("reused").count(), 11);
+    assert_eq!(second.matches("reused").count(), 12);
     assert!(second.contains("candidates"), "the funnel again: {second}");
 
     // A lost scan table is remade, and the split and build after it.
@@ -625,7 +641,7 @@ fn demo_runs_every_stage_then_reuses_what_is_done() {
     assert_eq!(std::fs::read(out.join("build/build.json")).unwrap(), build);
 
     let fresh = run(&["--fresh"]);
-    assert_eq!(fresh.matches("made").count(), 11, "{fresh}");
+    assert_eq!(fresh.matches("made").count(), 12, "{fresh}");
 
     // Another split seed redoes the split, build and report; compare sees
     // the moved recordings and nothing of the config.

@@ -1,5 +1,6 @@
 //! `gestadapt demo [--out DIR]`: the whole pipeline on synthetic corpora,
-//! stage by stage (synth → scan → split → build → stats so far), printing where each output
+//! stage by stage (synth → scan → split → build → stats, then retarget of
+//! one synthetic take onto the demo robot), printing where each output
 //! went. A stage whose output exists and is newer than its inputs is reused,
 //! so a rerun over the same DIR only redoes what is missing or stale.
 
@@ -192,5 +193,77 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
         done.word(),
         report_dir.join("report.md").display()
     );
+
+    let beat_scan = scans_dir.join("beat.csv");
+    let retarget_dir = out.join("retarget");
+    let summary_path = retarget_dir.join("summary.json");
+    let done = if !args.fresh && up_to_date(&summary_path, std::slice::from_ref(&beat_scan)) {
+        Done::Reused
+    } else {
+        retarget_take(&beat_scan, &retarget_dir)?;
+        Done::Made
+    };
+    let summary: serde_json::Value = serde_json::from_slice(
+        &std::fs::read(&summary_path)
+            .with_context(|| format!("reading {}", summary_path.display()))?,
+    )?;
+    println!(
+        "retarget {} {} (demo robot, {} ticks: wrists {:.2} → {:.2} cm outside the box, {} hard-limit violations)",
+        done.word(),
+        summary_path.display(),
+        summary["ticks"],
+        summary["workspace_violation_before_cm"]["mean"].as_f64().unwrap_or(f64::NAN),
+        summary["workspace_violation_after_cm"]["mean"].as_f64().unwrap_or(f64::NAN),
+        summary["hard_limit_violations"]
+    );
+    Ok(())
+}
+
+/// Converts the first good BEAT take of the scan into a motion file whose
+/// box is half its wrist envelope, and retargets it onto the demo robot.
+fn retarget_take(beat_scan: &Path, dir: &Path) -> anyhow::Result<()> {
+    use gestadapt::motion_file::MotionFile;
+    use gestadapt::retarget::profile::{RawProfile, DEMO_URDF, HUMAN_ARM_M};
+    use gestadapt::retarget::{output, retarget, Options};
+
+    let rows: Vec<gestadapt::scan::Row> = gestadapt::table::read(beat_scan)?;
+    let row = rows
+        .iter()
+        .find(|r| r.status == Status::Ok)
+        .with_context(|| format!("{}: no take to retarget", beat_scan.display()))?;
+    let spec = CorpusSpec::find("beat")?;
+    let takes = gestadapt::load::load_segments(&row.motion, &spec, None)?;
+    let features = takes[0].features()?;
+    let mut motion = MotionFile {
+        fps: gestadapt::resample::TARGET_FPS,
+        corpus: "beat".into(),
+        source_file: row.id.clone(),
+        segment: None,
+        workspace: None,
+        features: features.iter().map(|f| f.map(|v| v as f32)).collect(),
+    };
+    let (wrists, _) = motion.decoded();
+    let mut workspace = [0f32; 6];
+    for axis in 0..3 {
+        let values = wrists.chunks(3).map(|w| w[axis] / HUMAN_ARM_M as f32);
+        let (lo, hi) = values.fold((f32::INFINITY, f32::NEG_INFINITY), |(l, h), v| {
+            (l.min(v), h.max(v))
+        });
+        let (centre, quarter) = ((lo + hi) / 2.0, (hi - lo) / 4.0);
+        workspace[2 * axis] = centre - quarter;
+        workspace[2 * axis + 1] = centre + quarter;
+    }
+    motion.workspace = Some(workspace);
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let motion_path = dir.join("motion.parquet");
+    motion.write(&motion_path)?;
+    let (raw, profile_path) = RawProfile::find("demo")?;
+    let profile = raw.resolve(
+        &profile_path,
+        Path::new("robots/demo/demo_humanoid.urdf"),
+        Some(DEMO_URDF),
+    )?;
+    let result = retarget(&profile, &motion, &motion_path, &Options::default())?;
+    output::write(dir, &result)?;
     Ok(())
 }
