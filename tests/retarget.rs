@@ -606,106 +606,137 @@ fn vector(value: &serde_json::Value) -> Vector3<f64> {
     Vector3::from_fn(|i, _| value[i].as_f64().unwrap())
 }
 
+/// Compares our FK and Jacobians with MuJoCo's on `models` (each with the
+/// links to compare) at 12 seeded configurations.
+fn assert_matches_mujoco(
+    profile: &Profile,
+    raw: &RawProfile,
+    models: &[(PathBuf, Vec<String>)],
+    dir: &Path,
+    seed: u64,
+) {
+    let mut configurations = Configurations(seed);
+    let qs: Vec<Vec<f64>> = (0..12).map(|_| configurations.next(profile)).collect();
+    let trajectory = dir.join(format!("{}.csv", profile.name));
+    write_trajectory(&trajectory, profile, &qs);
+    let n = profile.kinematics.variables().len();
+    for (m, (model, names)) in models.iter().enumerate() {
+        let out = dir.join(format!("{}-{m}.json", profile.name));
+        let reference = replay(model, &trajectory, &raw.base, names, &out);
+        assert_eq!(
+            reference["limit_violations"]
+                .as_object()
+                .map_or(0, |v| v.len()),
+            0
+        );
+        for (k, q) in qs.iter().enumerate() {
+            let at = poses(&profile.kinematics, q);
+            let frame = &reference["frames"][k];
+            for name in names {
+                let label = format!("{} {} {name} at config {k}", profile.name, model.display());
+                let id = profile.kinematics.frame(name).unwrap();
+                let body = &frame["bodies"][name.as_str()];
+                // 1e-4 m: the MJCF files round the URDF's numbers (they agree
+                // with each other to ~6e-7 m).
+                let error = (vector(&body["position"]) - at[id].translation).norm();
+                assert!(error < 1e-4, "{label}: {error} m");
+                let rotation = Matrix3::from_fn(|r, c| body["rotation"][r][c].as_f64().unwrap());
+                let angle = (rotation.transpose() * at[id].rotation - Matrix3::identity()).norm();
+                assert!(angle < 1e-4, "{label}: rotation off by {angle}");
+                // Jacobians of the body origin, one column per variable.
+                let jacobian = &frame["jacobians"][name.as_str()];
+                let mut linear = vec![Vector3::zeros(); n];
+                let mut angular = vec![Vector3::zeros(); n];
+                profile
+                    .kinematics
+                    .point_jacobian(&at, id, &at[id].translation, &mut linear);
+                profile.kinematics.angular_jacobian(&at, id, &mut angular);
+                for j in 0..n {
+                    let column =
+                        |key: &str| Vector3::from_fn(|r, _| jacobian[key][r][j].as_f64().unwrap());
+                    let (dl, da) = (
+                        (column("linear") - linear[j]).norm(),
+                        (column("angular") - angular[j]).norm(),
+                    );
+                    assert!(dl < 1e-4 && da < 1e-4, "{label}, joint {j}: {dl}, {da}");
+                }
+            }
+        }
+    }
+}
+
+/// The arm links a profile names: shoulder, elbow, wrist, palm per arm.
+fn link_names(raw: &RawProfile) -> Vec<String> {
+    [&raw.left, &raw.right]
+        .iter()
+        .flat_map(|a| {
+            [
+                a.shoulder.clone(),
+                a.elbow.clone(),
+                a.wrist.clone(),
+                a.palm.clone(),
+            ]
+        })
+        .collect()
+}
+
 #[test]
-fn fk_and_jacobians_match_mujoco_on_the_real_robots() {
-    let test = "fk_and_jacobians_match_mujoco_on_the_real_robots";
+fn fk_and_jacobians_match_mujoco_on_every_robot() {
+    let test = "fk_and_jacobians_match_mujoco_on_every_robot";
     if !python_has(test, &["mujoco", "numpy"]) {
         return;
     }
+    let dir = tempfile::tempdir().unwrap();
+    // Our own demo robot, which MuJoCo compiles from its URDF.
+    let urdf = dir.path().join("demo_humanoid.urdf");
+    std::fs::write(&urdf, DEMO_URDF).unwrap();
+    let (raw, _) = RawProfile::find("demo").unwrap();
+    assert_matches_mujoco(
+        &demo_profile(),
+        &raw,
+        &[(urdf, link_names(&raw))],
+        dir.path(),
+        3,
+    );
     let Some(profiles) = real_profiles(test) else {
         return;
     };
-    let dir = tempfile::tempdir().unwrap();
-    let mut configurations = Configurations(11);
-    for ((profile, urdf), mjcf) in profiles.iter().zip(MJCF) {
+    for (i, ((profile, urdf), mjcf)) in profiles.iter().zip(MJCF).enumerate() {
         let Some(mjcf) = shared(test, mjcf) else {
             return;
         };
-        let qs: Vec<Vec<f64>> = (0..12).map(|_| configurations.next(profile)).collect();
-        let trajectory = dir.path().join(format!("{}.csv", profile.name));
-        write_trajectory(&trajectory, profile, &qs);
         let (raw, _) = RawProfile::find(&profile.name).unwrap();
-        let link_names: Vec<String> = [&raw.left, &raw.right]
-            .iter()
-            .flat_map(|a| {
-                [
-                    a.shoulder.clone(),
-                    a.elbow.clone(),
-                    a.wrist.clone(),
-                    a.palm.clone(),
-                ]
-            })
-            .collect();
+        let names = link_names(&raw);
         // The MJCF merges fixed links into their parents (G1's rubber hands),
         // so it is compared on the moving links; MuJoCo's own URDF import
         // (static bodies kept) covers the palms too.
-        let moving: Vec<String> = link_names
+        let moving: Vec<String> = names
             .iter()
-            .filter(|l| !raw.left.palm.eq(*l) && !raw.right.palm.eq(*l))
+            .filter(|l| **l != raw.left.palm && **l != raw.right.palm)
             .cloned()
             .collect();
-        let out_mjcf = dir.path().join(format!("{}-mjcf.json", profile.name));
-        let out_urdf = dir.path().join(format!("{}-urdf.json", profile.name));
-        let from_mjcf = replay(&mjcf, &trajectory, &raw.base, &moving, &out_mjcf);
-        let from_urdf = replay(urdf, &trajectory, &raw.base, &link_names, &out_urdf);
-        let n = profile.kinematics.variables().len();
-        for (k, q) in qs.iter().enumerate() {
-            let at = poses(&profile.kinematics, q);
-            for (reference, names) in [(&from_mjcf, &moving), (&from_urdf, &link_names)] {
-                let frame = &reference["frames"][k];
-                for name in names.iter() {
-                    let id = profile.kinematics.frame(name).unwrap();
-                    let body = &frame["bodies"][name.as_str()];
-                    // 1e-4 m: the MJCF files round the URDF's numbers (they
-                    // agree with each other to ~6e-7 m).
-                    let position = vector(&body["position"]);
-                    let error = (position - at[id].translation).norm();
-                    assert!(
-                        error < 1e-4,
-                        "{} {name} at config {k}: {error} m",
-                        profile.name
-                    );
-                    let rotation =
-                        Matrix3::from_fn(|r, c| body["rotation"][r][c].as_f64().unwrap());
-                    let angle =
-                        (rotation.transpose() * at[id].rotation - Matrix3::identity()).norm();
-                    assert!(
-                        angle < 1e-4,
-                        "{} {name} at config {k}: rotation off by {angle}",
-                        profile.name
-                    );
-                    // Jacobians of the body origin, one column per variable.
-                    let jacobian = &frame["jacobians"][name.as_str()];
-                    let mut linear = vec![Vector3::zeros(); n];
-                    let mut angular = vec![Vector3::zeros(); n];
-                    profile
-                        .kinematics
-                        .point_jacobian(&at, id, &at[id].translation, &mut linear);
-                    profile.kinematics.angular_jacobian(&at, id, &mut angular);
-                    for j in 0..n {
-                        let column = |key: &str| {
-                            Vector3::from_fn(|r, _| jacobian[key][r][j].as_f64().unwrap())
-                        };
-                        let (dl, da) = (
-                            (column("linear") - linear[j]).norm(),
-                            (column("angular") - angular[j]).norm(),
-                        );
-                        assert!(
-                            dl < 1e-4 && da < 1e-4,
-                            "{} {name} joint {j} at config {k}: {dl}, {da}",
-                            profile.name
-                        );
-                    }
-                }
-            }
-            assert_eq!(
-                from_urdf["limit_violations"]
-                    .as_object()
-                    .map_or(0, |m| m.len()),
-                0
-            );
-        }
+        let models = [(mjcf, moving), (urdf.clone(), names)];
+        assert_matches_mujoco(profile, &raw, &models, dir.path(), 11 + i as u64);
     }
+}
+
+#[test]
+fn the_replay_and_peer_scripts_pass_their_own_tests() {
+    let test = "the_replay_and_peer_scripts_pass_their_own_tests";
+    if !python_has(test, &["mujoco", "mink", "daqp", "numpy", "pyarrow"]) {
+        return;
+    }
+    let run = Command::new("python3")
+        .arg(root().join("scripts/test_replay_mujoco.py"))
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(
+        run.status.success(),
+        "{}\n{stderr}",
+        String::from_utf8_lossy(&run.stdout)
+    );
+    assert!(stderr.contains("OK"), "{stderr}");
 }
 
 #[test]
