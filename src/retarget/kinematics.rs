@@ -495,3 +495,157 @@ fn origin(joint: &urdf_rs::Joint) -> Pose {
         translation: Vector3::from(*joint.origin.xyz),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A planar two-link arm on a base, a prismatic slider, and a fixed tip.
+    const ARM: &str = r#"<robot name="arm">
+      <link name="base"/><link name="upper"/><link name="fore"/><link name="tip"/>
+      <link name="slider"/><link name="floater"/><link name="elsewhere"/>
+      <joint name="shoulder" type="revolute">
+        <origin xyz="0 0 0.1"/><parent link="base"/><child link="upper"/>
+        <axis xyz="0 0 2"/><limit lower="-2" upper="2" velocity="3"/>
+      </joint>
+      <joint name="elbow" type="continuous">
+        <origin xyz="0.3 0 0"/><parent link="upper"/><child link="fore"/>
+        <axis xyz="0 0 1"/>
+      </joint>
+      <joint name="hand" type="fixed">
+        <origin xyz="0.2 0 0" rpy="0 0 1.5707963267948966"/><parent link="fore"/><child link="tip"/>
+      </joint>
+      <joint name="slide" type="prismatic">
+        <origin xyz="0 0 0" rpy="0.3 -0.2 0.5"/><parent link="tip"/><child link="slider"/>
+        <axis xyz="1 0 0"/><limit lower="0" upper="0.1" velocity="1"/>
+      </joint>
+      <joint name="free" type="floating">
+        <parent link="slider"/><child link="floater"/>
+      </joint>
+      <joint name="other" type="revolute">
+        <parent link="base"/><child link="elsewhere"/><axis xyz="1 0 0"/>
+        <limit lower="-1" upper="1" velocity="1"/>
+      </joint>
+    </robot>"#;
+
+    fn arm(links: &[&str], variables: &[&str]) -> Result<Kinematics, KinematicsError> {
+        let links: Vec<(&str, String)> = links.iter().map(|l| (*l, format!("`{l}`"))).collect();
+        Kinematics::from_urdf_str(ARM, Path::new("arm.urdf"), "base", &links, variables)
+    }
+
+    #[test]
+    fn planar_arm_forward_kinematics_is_the_textbook_one() {
+        let kin = arm(&["tip", "slider"], &["shoulder", "elbow", "slide"]).unwrap();
+        let (a, b, d) = (0.4, -1.1, 0.05);
+        let mut poses = Vec::new();
+        kin.forward(&[a, b, d], &mut poses);
+        let tip = poses[kin.frame("tip").unwrap()];
+        // x = 0.3 cos a + 0.2 cos(a + b), y likewise with sin, z = 0.1.
+        let expected = Vector3::new(
+            0.3 * a.cos() + 0.2 * (a + b).cos(),
+            0.3 * a.sin() + 0.2 * (a + b).sin(),
+            0.1,
+        );
+        assert!((tip.translation - expected).norm() < 1e-12);
+        let turn =
+            Rotation3::from_axis_angle(&Vector3::z_axis(), a + b + std::f64::consts::FRAC_PI_2);
+        assert!((tip.rotation - turn.matrix()).norm() < 1e-12);
+        // The slider moves d along its own x, whose frame is rpy (0.3,
+        // -0.2, 0.5) = Rz(0.5)·Ry(-0.2)·Rx(0.3) off the tip's.
+        let slider = poses[kin.frame("slider").unwrap()];
+        let rpy = Rotation3::from_axis_angle(&Vector3::z_axis(), 0.5)
+            * Rotation3::from_axis_angle(&Vector3::y_axis(), -0.2)
+            * Rotation3::from_axis_angle(&Vector3::x_axis(), 0.3);
+        assert!((slider.rotation - tip.rotation * rpy.matrix()).norm() < 1e-12);
+        let moved = tip.translation + slider.rotation * Vector3::x() * d;
+        assert!((slider.translation - moved).norm() < 1e-12);
+        // Limits: the axis (0 0 2) is normalised; continuous is unbounded.
+        let v = kin.variables();
+        assert_eq!(
+            (v[0].lower, v[0].upper, v[0].velocity),
+            (-2.0, 2.0, Some(3.0))
+        );
+        assert_eq!((v[1].lower, v[1].upper), (f64::NEG_INFINITY, f64::INFINITY));
+        assert!(v[2].prismatic && !v[0].prismatic);
+    }
+
+    #[test]
+    fn jacobian_columns_are_axis_cross_lever_and_axis() {
+        let kin = arm(&["tip", "slider"], &["shoulder", "elbow", "slide"]).unwrap();
+        let mut poses = Vec::new();
+        kin.forward(&[0.4, -1.1, 0.05], &mut poses);
+        let tip = kin.frame("tip").unwrap();
+        let point = poses[tip].translation;
+        let mut linear = vec![Vector3::zeros(); 3];
+        kin.point_jacobian(&poses, tip, &point, &mut linear);
+        // Shoulder: z × (p − (0, 0, 0.1)); the tip does not move with the slider.
+        let lever = point - Vector3::new(0.0, 0.0, 0.1);
+        assert!((linear[0] - Vector3::z().cross(&lever)).norm() < 1e-12);
+        assert_eq!(linear[2], Vector3::zeros());
+        let slider = kin.frame("slider").unwrap();
+        kin.point_jacobian(&poses, slider, &poses[slider].translation, &mut linear);
+        assert!((linear[2] - poses[slider].rotation * Vector3::x()).norm() < 1e-12);
+        let mut angular = vec![Vector3::zeros(); 3];
+        kin.angular_jacobian(&poses, slider, &mut angular);
+        assert_eq!(angular, vec![Vector3::z(), Vector3::z(), Vector3::zeros()]);
+    }
+
+    #[test]
+    fn a_joint_left_out_of_the_variables_is_frozen_at_zero() {
+        let kin = arm(&["tip"], &["shoulder"]).unwrap();
+        let mut poses = Vec::new();
+        kin.forward(&[0.0], &mut poses);
+        let tip = poses[kin.frame("tip").unwrap()];
+        assert!((tip.translation - Vector3::new(0.5, 0.0, 0.1)).norm() < 1e-12);
+    }
+
+    #[test]
+    fn errors_name_the_file_the_link_and_the_joint() {
+        let message = |r: Result<Kinematics, KinematicsError>| r.unwrap_err().to_string();
+        assert_eq!(
+            message(arm(&["hand"], &[])),
+            "arm.urdf: no link `hand` (the profile names it as `hand`)"
+        );
+        assert_eq!(
+            message(arm(&["tip"], &["wrist"])),
+            "arm.urdf: no joint `wrist` (the profile lists it as a variable)"
+        );
+        assert_eq!(
+            message(arm(&["tip"], &["other"])),
+            "arm.urdf: joint `other` is not between the base `base` and any profile link"
+        );
+        assert_eq!(
+            message(arm(&["floater"], &[])),
+            "arm.urdf: joint `free` is floating; only revolute, continuous, prismatic and fixed joints can be on an arm"
+        );
+        let links = [("base", "the base".to_string())];
+        let upside_down = Kinematics::from_urdf_str(ARM, Path::new("arm.urdf"), "tip", &links, &[]);
+        assert_eq!(
+            message(upside_down),
+            "arm.urdf: link `base` is not below the base link `tip`"
+        );
+        let bad_axis = ARM.replace(r#"<axis xyz="0 0 1"/>"#, r#"<axis xyz="0 0 0"/>"#);
+        let links = [("fore", "x".to_string())];
+        let zero =
+            Kinematics::from_urdf_str(&bad_axis, Path::new("arm.urdf"), "base", &links, &["elbow"]);
+        assert_eq!(
+            message(zero),
+            "arm.urdf: joint `elbow`: axis [0.0, 0.0, 0.0] has no direction"
+        );
+        let reversed = ARM.replace(r#"lower="-2" upper="2""#, r#"lower="2" upper="-2""#);
+        let empty = Kinematics::from_urdf_str(
+            &reversed,
+            Path::new("arm.urdf"),
+            "base",
+            &links,
+            &["shoulder"],
+        );
+        assert_eq!(
+            message(empty),
+            "arm.urdf: joint `shoulder`: limits lower 2 > upper -2"
+        );
+        let broken =
+            Kinematics::from_urdf_str("<robot>", Path::new("arm.urdf"), "base", &links, &[]);
+        assert!(message(broken).starts_with("arm.urdf: cannot read the URDF: "));
+    }
+}

@@ -406,3 +406,92 @@ fn check_palm_axes(arm: &Arm, side: Side) -> Result<(), String> {
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn demo_text() -> &'static str {
+        BUILT_IN[0].1
+    }
+
+    fn resolve(text: &str) -> Result<Profile, ProfileError> {
+        let path = Path::new("test.toml");
+        RawProfile::parse(text, path)?.resolve(path, Path::new("demo.urdf"), Some(DEMO_URDF))
+    }
+
+    #[test]
+    fn every_built_in_profile_parses() {
+        for (name, text) in BUILT_IN {
+            let raw = RawProfile::parse(text, Path::new(name)).unwrap();
+            assert_eq!(raw.name, name);
+            assert_eq!(raw.left.joints.len(), 7);
+            assert_eq!(raw.right.joints.len(), 7);
+            assert_eq!(raw.collisions.len(), 8);
+        }
+    }
+
+    #[test]
+    fn the_demo_robot_measures_its_own_arm() {
+        let profile = resolve(demo_text()).unwrap();
+        // Shoulder→elbow 0.30 m and elbow→wrist 0.27 m in the URDF, whatever
+        // the neutral pose.
+        for arm in &profile.arms {
+            assert!((arm.upper_m - 0.30).abs() < 1e-12 && (arm.fore_m - 0.27).abs() < 1e-12);
+        }
+        assert!((profile.scale - 0.57 / 0.69).abs() < 1e-12);
+        assert_eq!(profile.velocity, vec![6.0; 14]);
+        let elbow = profile
+            .kinematics
+            .variables()
+            .iter()
+            .position(|v| v.name == "left_elbow_joint");
+        assert_eq!(profile.neutral[elbow.unwrap()], -0.4);
+    }
+
+    #[test]
+    fn profile_mistakes_are_errors_naming_the_file() {
+        let message = |text: String| resolve(&text).unwrap_err().to_string();
+        let typo = message(demo_text().replace("max_velocity_rad_s", "max_velocity"));
+        assert!(
+            typo.starts_with("test.toml: ") && typo.contains("unknown field `max_velocity`"),
+            "{typo}"
+        );
+        assert_eq!(
+            message(demo_text().replace(
+                "palm_forward = [0.0, 0.0, -1.0]",
+                "palm_forward = [0.0, 0.0, -2.0]"
+            )),
+            "test.toml: left palm_forward [0.0, 0.0, -2.0] is not a unit vector"
+        );
+        assert_eq!(
+            message(demo_text().replace(
+                "palm_normal = [0.0, 1.0, 0.0]",
+                "palm_normal = [0.0, 0.0, 1.0]"
+            )),
+            "test.toml: left palm_forward and palm_normal are not orthogonal"
+        );
+        assert_eq!(
+            message(demo_text().replace("\"right_elbow_joint\",", "\"left_elbow_joint\",")),
+            "test.toml: joint `left_elbow_joint` is listed twice"
+        );
+        assert_eq!(
+            message(
+                demo_text().replace("[\"left_hand\", \"torso\"]", "[\"left_foot\", \"torso\"]")
+            ),
+            "test.toml: collision pair names no capsule `left_foot`"
+        );
+        assert_eq!(
+            message(demo_text().replace("left_elbow_joint = -0.4", "left_knee = -0.4")),
+            "test.toml: posture names `left_knee`, which is not an arm joint"
+        );
+        assert_eq!(
+            message(demo_text().replace("max_velocity_rad_s = 6.0", "max_velocity_rad_s = 0.0")),
+            "test.toml: max_velocity_rad_s = 0 must be positive"
+        );
+        assert_eq!(
+            message(format!("{}\n[settings]\ndamping = -1.0\n", demo_text())),
+            "test.toml: settings.damping = -1 must be finite and ≥ 0"
+        );
+    }
+}

@@ -177,3 +177,132 @@ fn blend(a: &ArmTarget, b: &ArmTarget, w: f64) -> ArmTarget {
         palm_normal,
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Rotation3;
+
+    /// A frame with the shoulders level along canonical x, arms given.
+    fn frame(
+        upper: [Vector3<f64>; 2],
+        fore: [Vector3<f64>; 2],
+    ) -> [f32; crate::features::FEATURE_DIM] {
+        let mut f = [0f32; crate::features::FEATURE_DIM];
+        let mut put = |offset: usize, v: Vector3<f64>| {
+            for i in 0..3 {
+                f[offset + i] = v[i] as f32;
+            }
+        };
+        put(0, Vector3::y());
+        put(3, Vector3::x());
+        put(6, -Vector3::x());
+        for side in 0..2 {
+            put(ARM_BONES[side][0], upper[side]);
+            put(ARM_BONES[side][1], fore[side]);
+            put(21 + 6 * side, fore[side]);
+            let out = Vector3::x() * if side == 0 { 1.0 } else { -1.0 };
+            put(
+                24 + 6 * side,
+                (out - fore[side] * out.dot(&fore[side])).normalize(),
+            );
+        }
+        f
+    }
+
+    fn motion(frames: Vec<[f32; crate::features::FEATURE_DIM]>) -> MotionFile {
+        MotionFile {
+            fps: 15.0,
+            corpus: "test".into(),
+            source_file: "test".into(),
+            segment: None,
+            workspace: None,
+            features: frames,
+        }
+    }
+
+    #[test]
+    fn canonical_directions_map_onto_robot_axes() {
+        // Left upper arm forward (+z), left forearm up (+y); right arm left (+x).
+        let f = frame([Vector3::z(), Vector3::x()], [Vector3::y(), -Vector3::y()]);
+        let t = from_motion(&motion(vec![f]), Path::new("m")).unwrap();
+        assert!((t[0][0].upper - Vector3::x()).norm() < 1e-7);
+        assert!((t[0][0].fore - Vector3::z()).norm() < 1e-7);
+        assert!((t[0][1].upper - Vector3::y()).norm() < 1e-7);
+        assert!((t[0][1].fore + Vector3::z()).norm() < 1e-7);
+        // The left palm's back faces out: robot +y.
+        assert!(t[0][0].palm_normal.y > 0.99);
+    }
+
+    #[test]
+    fn a_speaker_turned_about_the_vertical_gives_the_same_targets() {
+        let upper = [
+            Vector3::new(0.2, -0.9, 0.3).normalize(),
+            Vector3::new(-0.1, -0.8, 0.5).normalize(),
+        ];
+        let fore = [
+            Vector3::new(0.1, -0.2, 0.9).normalize(),
+            Vector3::new(-0.3, 0.1, 0.9).normalize(),
+        ];
+        let straight = frame(upper, fore);
+        let turn = Rotation3::from_axis_angle(&Vector3::y_axis(), 0.7);
+        let mut turned = straight;
+        for bone in 0..(crate::features::FEATURE_DIM / 3).min(11) {
+            let v = Vector3::new(
+                turned[3 * bone] as f64,
+                turned[3 * bone + 1] as f64,
+                turned[3 * bone + 2] as f64,
+            );
+            let w = turn * v;
+            for i in 0..3 {
+                turned[3 * bone + i] = w[i] as f32;
+            }
+        }
+        let a = from_motion(&motion(vec![straight]), Path::new("m")).unwrap();
+        let b = from_motion(&motion(vec![turned]), Path::new("m")).unwrap();
+        for side in 0..2 {
+            assert!((a[0][side].upper - b[0][side].upper).norm() < 1e-6);
+            assert!((a[0][side].fore - b[0][side].fore).norm() < 1e-6);
+            assert!((a[0][side].palm_normal - b[0][side].palm_normal).norm() < 1e-6);
+        }
+    }
+
+    #[test]
+    fn resampling_keeps_the_end_frames_and_interpolates_between() {
+        let a = frame([Vector3::z(), -Vector3::y()], [Vector3::z(), -Vector3::y()]);
+        let b = frame(
+            [-Vector3::y(), -Vector3::y()],
+            [-Vector3::y(), -Vector3::y()],
+        );
+        let frames = from_motion(&motion(vec![a, b]), Path::new("m")).unwrap();
+        // 1/15 s at 60 Hz: ticks at 0, 1/60, 2/60, 3/60, 4/60.
+        let ticks = resample(&frames, 15.0, 60.0);
+        assert_eq!(ticks.len(), 5);
+        assert_eq!(ticks[0], frames[0]);
+        assert!((ticks[4][0].upper - frames[1][0].upper).norm() < 1e-12);
+        // Halfway between forward (+x) and down (−z): the bisector.
+        let half = Vector3::new(1.0, 0.0, -1.0).normalize();
+        assert!((ticks[2][0].upper - half).norm() < 1e-7);
+        assert_eq!(resample(&frames, 15.0, 15.0), frames);
+    }
+
+    #[test]
+    fn non_finite_and_empty_motions_are_errors() {
+        let mut f = frame([Vector3::z(), Vector3::z()], [Vector3::z(), Vector3::z()]);
+        f[40] = f32::INFINITY;
+        let err = from_motion(&motion(vec![f, f]), Path::new("m.parquet")).unwrap_err();
+        assert_eq!(
+            err.to_string(),
+            "m.parquet: frame 0: feature 40 is inf (not finite)"
+        );
+        let err = from_motion(&motion(vec![]), Path::new("m.parquet")).unwrap_err();
+        assert_eq!(err.to_string(), "m.parquet: the motion has no frames");
+        let mut zero = frame([Vector3::z(), Vector3::z()], [Vector3::z(), Vector3::z()]);
+        zero[9..12].fill(0.0);
+        let err = from_motion(&motion(vec![zero]), Path::new("m.parquet")).unwrap_err();
+        assert_eq!(
+            err.to_string(),
+            "m.parquet: frame 0: the left upper arm direction has zero length"
+        );
+    }
+}

@@ -97,3 +97,55 @@ impl WorkspaceBox {
         outside.norm()
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::retarget::profile::{RawProfile, DEMO_URDF};
+    use std::path::Path;
+
+    fn demo() -> Profile {
+        let (raw, path) = RawProfile::find("demo").unwrap();
+        raw.resolve(&path, Path::new("demo.urdf"), Some(DEMO_URDF))
+            .unwrap()
+    }
+
+    #[test]
+    fn a_normalised_box_lands_on_the_robot_axes_scaled_by_its_arm() {
+        let profile = demo();
+        // The demo arm is 0.30 + 0.27 m: the unit is 0.57 m on the robot.
+        assert!((profile.scale * HUMAN_ARM_M - 0.57).abs() < 1e-12);
+        let b = WorkspaceBox::new([-0.1, 0.2, -0.3, 0.4, 0.5, 0.6], &profile).unwrap();
+        let o = profile.workspace_origin_m;
+        // Canonical z (forward) → robot x, x (left) → y, y (up) → z.
+        let lower = o + Vector3::new(0.5, -0.1, -0.3) * 0.57;
+        let upper = o + Vector3::new(0.6, 0.2, 0.4) * 0.57;
+        assert!((b.lower_m - lower).norm() < 1e-12 && (b.upper_m - upper).norm() < 1e-12);
+        // The origin stands for spine3: the shoulder midpoint (0, 0, 0.42)
+        // lowered by 0.26 × scale.
+        assert!((o - Vector3::new(0.0, 0.0, 0.42 - 0.26 * 0.57 / 0.69)).norm() < 1e-12);
+        // Inside: 0; outside one face: the gap; past a corner: Euclidean.
+        assert_eq!(b.distance_m(&((lower + upper) / 2.0)), 0.0);
+        let beyond = Vector3::new(upper.x + 0.03, (lower.y + upper.y) / 2.0, lower.z - 0.04);
+        assert!((b.distance_m(&beyond) - 0.05).abs() < 1e-12);
+    }
+
+    #[test]
+    fn bad_boxes_are_errors_naming_the_bound() {
+        let profile = demo();
+        let empty = WorkspaceBox::new([0.0, 1.0, 0.5, -0.5, 0.0, 1.0], &profile).unwrap_err();
+        assert_eq!(empty.to_string(), "workspace is empty: ly 0.5 > uy -0.5");
+        let nan = WorkspaceBox::new([0.0, 1.0, 0.0, 1.0, f64::NAN, 1.0], &profile).unwrap_err();
+        assert_eq!(nan.to_string(), "workspace bound lz is NaN (not finite)");
+        assert_eq!(
+            parse(" -0.5, 0.5,0,1,0,1").unwrap(),
+            [-0.5, 0.5, 0.0, 1.0, 0.0, 1.0]
+        );
+        assert_eq!(
+            parse("0,1,x,1,0,1").unwrap_err().to_string(),
+            "workspace `0,1,x,1,0,1`: `x` is not a number"
+        );
+        // A flat box is allowed (a plane the wrists must keep to).
+        assert!(WorkspaceBox::new([0.0, 0.0, 0.0, 1.0, 0.0, 1.0], &profile).is_ok());
+    }
+}
