@@ -299,7 +299,7 @@ impl RawProfile {
         let arms = [&self.left, &self.right].map(|arm| {
             let joints: Vec<usize> = (first..first + arm.joints.len()).collect();
             first += arm.joints.len();
-            let side_arm = Arm {
+            Arm {
                 shoulder: frame(&arm.shoulder),
                 elbow: frame(&arm.elbow),
                 wrist: frame(&arm.wrist),
@@ -309,8 +309,7 @@ impl RawProfile {
                 joints,
                 upper_m: (position(&arm.elbow) - position(&arm.shoulder)).norm(),
                 fore_m: (position(&arm.wrist) - position(&arm.elbow)).norm(),
-            };
-            side_arm
+            }
         });
         for (side, arm) in Side::BOTH.iter().zip(&arms) {
             check_palm_axes(arm, *side).map_err(invalid)?;
