@@ -246,3 +246,43 @@ fn shard_schema_matches_the_writer() {
         }),
     );
 }
+
+#[test]
+fn trajectory_schema_matches_the_writer_and_the_summary() {
+    use gestadapt::retarget::output::{FILES, SCHEMA_VERSION};
+    // The summary's fields, read off a real run on the demo robot, so a new
+    // field fails here until the schema lists it.
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let demo = crate::common::gestadapt(&["demo", "--out", dir.path().join("d").to_str().unwrap()]);
+    assert!(demo.status.success());
+    let motion = dir.path().join("d/retarget/motion.parquet");
+    let summary = crate::common::json(&crate::common::gestadapt(&[
+        "retarget",
+        "--robot",
+        "demo",
+        "--motion",
+        motion.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--json",
+    ]));
+    let fields: Vec<&String> = summary.as_object().unwrap().keys().collect();
+    let qp: Vec<&String> = summary["qp"].as_object().unwrap().keys().collect();
+    check(
+        "trajectory.json",
+        json!({
+            "schema": SCHEMA_VERSION,
+            "files": FILES,
+            "columns": [
+                {"name": "time_s", "type": "float64", "unit": "s", "meaning": "time of the control tick from the first motion frame"},
+                {"name": "<joint>", "type": "float64", "unit": "rad (m for a prismatic joint)", "meaning": "one column per arm joint, named and ordered as the profile lists them (left arm, then right), values as the URDF defines the joint"},
+            ],
+            "parquet_metadata": ["gestadapt.schema", "robot", "rate_hz", "motion"],
+            "csv": "the same columns; each value the shortest text that reads back to the same float64",
+            "summary_fields": fields,
+            "summary_qp_fields": qp,
+            "frames": "joint values are in the robot's URDF convention; the base link (x forward, y left, z up) is the frame of the box, the wrists and the capsules",
+        }),
+    );
+}

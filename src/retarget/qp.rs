@@ -17,10 +17,17 @@
 //! and adds violated constraints one at a time, dropping active ones whose
 //! multiplier would turn negative, until the iterate is primal feasible. The
 //! working matrices are `J = L⁻ᵀ Q` (with `H = L Lᵀ`) and the upper triangular
-//! `R` of `L⁻¹ N = Q [R; 0]`, `N` being the active normals; both are updated by
-//! Givens rotations, so an iteration costs O(n²) plus one pass over the rows to
-//! find the next violated one. A simple bound enters as a unit row: its product
-//! with a vector is one entry, not a length-n loop.
+//! `R` of `L⁻¹ N = Q [R; 0]`, `N` being the active normals. Adding a
+//! constraint updates them with one Householder reflection, dropping one with
+//! Givens rotations; either way an iteration costs O(n²), plus the rows'
+//! products with x to find the next violated constraint. A simple bound
+//! enters as a unit row: its product with a vector is one entry, not a
+//! length-n loop.
+//!
+//! Accuracy: x ends feasible to [`FEAS_TOL`] relative to the sizes involved,
+//! and carries round-off of about ε times the largest iterate, which is at
+//! least the free minimiser; a free minimiser far larger than the solution
+//! (an H with tiny eigenvalues and a large c) costs digits accordingly.
 //!
 //! [`Qp`] holds the problem, [`Solver`] holds reusable workspace (no allocation
 //! per solve once it has seen the sizes), [`Stats`] and [`QpError`] report.
@@ -29,14 +36,28 @@ use thiserror::Error;
 
 /// Relative tolerance under which a constraint counts as satisfied.
 ///
-/// A row is violated when `g·x − b > FEAS_TOL · (‖g‖₁ ‖x‖∞ + |b|)`, a bound when
-/// `x − u > FEAS_TOL · (‖x‖∞ + |u|)`. The right side bounds the size of the terms
-/// summed in `g·x − b`, so the test is invariant to scaling a row and to scaling
+/// A row is violated when `g·x − b > FEAS_TOL · (‖g‖₂ ‖x‖₂ + |b|) + DRIFT_TOL ·
+/// ‖g‖₂ X`, a bound likewise with ‖g‖₂ = 1; X is the largest ‖x‖₂ of the
+/// iterates so far. The first term bounds the size of the terms in `g·x − b`
+/// (Cauchy–Schwarz), so the test is invariant to scaling a row and to scaling
 /// the problem, and it sits far above the round-off of the sum (about
-/// n·ε ≈ 1e-14 of it) and of the drift that the Givens updates let into active
-/// constraints. Too tight a value lets round-off re-admit a constraint that was
-/// just dropped, which can make degenerate problems cycle.
+/// n·ε ≈ 1e-14 of it). Too tight a value lets round-off re-admit a constraint
+/// that was just dropped, which can make degenerate problems cycle; 1e-10 is
+/// still far below what the retargeting loop can tell apart.
 pub const FEAS_TOL: f64 = 1e-10;
+
+/// Round-off that x carries from the way it came, relative to the largest
+/// iterate X (see [`FEAS_TOL`]).
+///
+/// The iterates start at the free minimiser, which may be far from a small
+/// solution; x then holds errors of about ε·X (measured: active constraints
+/// off by ≤ 2e-16 · ‖a‖ X on the tests' random problems), which relative to a
+/// small x can exceed [`FEAS_TOL`]. Read as violations they would re-add
+/// constraints already satisfied, and a fixed variable's second bound would
+/// be "dependent and violated", i.e. reported infeasible. 1e-13 leaves a
+/// margin of ~500 over that round-off; where X is about ‖x‖ (the usual case)
+/// it is 1000 times below the FEAS_TOL term.
+pub const DRIFT_TOL: f64 = 1e-13;
 
 /// Relative size under which a new constraint counts as linearly dependent on
 /// the active ones.
@@ -45,8 +66,9 @@ pub const FEAS_TOL: f64 = 1e-10;
 /// `d` outside the span of the active normals (in the H⁻¹ metric) is what the
 /// primal step uses. When `‖d₂‖ ≤ DEP_TOL · ‖d‖` the normal is taken to lie in
 /// that span: the primal direction is treated as zero and the algorithm takes
-/// a dual-only step that drops an active constraint, instead of a huge,
-/// meaningless primal step along a direction that is pure round-off.
+/// a dual-only step that drops an active constraint (or, when no multiplier
+/// can drop, reports infeasibility), instead of a huge, meaningless primal
+/// step along a direction that is pure round-off.
 pub const DEP_TOL: f64 = 1e-10;
 
 /// Relative size of a Cholesky pivot (against the largest diagonal entry of H)
@@ -308,8 +330,13 @@ pub struct Solver {
     /// R, upper triangular q×q, stored column-major with stride n: entry
     /// (i, j) at `r[j * n + i]`.
     r: Vec<f64>,
+    /// 1 / R[j][j]: the back substitution multiplies instead of dividing
+    /// (divisions on its dependency chain dominated its cost).
+    rinv: Vec<f64>,
     /// Current iterate.
-    x: Vec<f64>,
+    xk: Vec<f64>,
+    /// Largest ‖x‖₂ of this solve (see [`DRIFT_TOL`]).
+    x_scale: f64,
     /// `Jᵀ a` for the constraint being added (rotated in place when added).
     d: Vec<f64>,
     /// Primal step direction.
@@ -325,8 +352,9 @@ pub struct Solver {
     active: Vec<bool>,
     /// Row indices that take part (finite bound, nonzero row).
     live_rows: Vec<usize>,
-    /// ‖g_r‖₁ and ‖g_r‖₂ of each row.
-    norm1: Vec<f64>,
+    /// Constraints the last full scan found violated (see `next_violated`).
+    candidates: Vec<Con>,
+    /// ‖g_r‖₂ of each row.
     norm2: Vec<f64>,
     /// Results of the last successful solve.
     x_out: Vec<f64>,
@@ -383,7 +411,7 @@ impl Solver {
             active_bounds: 0,
             objective: 0.0,
         };
-        while let Some(p) = self.most_violated(qp) {
+        while let Some(p) = self.next_violated(qp) {
             self.enforce(qp, p, limit, &mut stats)?;
         }
         self.publish(qp, &mut stats);
@@ -394,40 +422,44 @@ impl Solver {
     fn prepare(&mut self, n: usize, m: usize) {
         self.n = n;
         self.m = m;
+        // Not cleared: every entry of these is written before it is read.
         for v in [&mut self.l, &mut self.jt, &mut self.r] {
-            v.clear();
             v.resize(n * n, 0.0);
         }
         for v in [
-            &mut self.x,
+            &mut self.xk,
             &mut self.d,
             &mut self.z,
             &mut self.rv,
             &mut self.u,
+            &mut self.rinv,
         ] {
             v.clear();
             v.resize(n, 0.0);
         }
-        for v in [&mut self.norm1, &mut self.norm2] {
-            v.clear();
-            v.resize(m, 0.0);
-        }
+        self.norm2.clear();
+        self.norm2.resize(m, 0.0);
         self.act.clear();
         self.act.resize(n, Con::Row(0));
         self.q = 0;
+        self.x_scale = 0.0;
         self.active.clear();
         self.active.resize(m + 2 * n, false);
         self.live_rows.clear();
+        self.candidates.clear();
+        self.candidates.reserve(m + 2 * n);
     }
 
     /// Rejects non-finite data and contradictory single constraints; records
     /// row norms and which rows take part.
     fn check(&mut self, qp: &Qp) -> Result<(), QpError> {
         let n = self.n;
-        if let Some(k) = qp.h.iter().position(|v| !v.is_finite()) {
+        if !all_finite(&qp.h) {
+            let k = qp.h.iter().position(|v| !v.is_finite()).unwrap_or(0);
             return Err(non_finite(format!("H[{}, {}]", k / n, k % n)));
         }
-        if let Some(i) = qp.c.iter().position(|v| !v.is_finite()) {
+        if !all_finite(&qp.c) {
+            let i = qp.c.iter().position(|v| !v.is_finite()).unwrap_or(0);
             return Err(non_finite(format!("c[{i}]")));
         }
         for i in 0..n {
@@ -435,8 +467,14 @@ impl Solver {
         }
         for r in 0..self.m {
             let row = qp.row(r);
-            if let Some(j) = row.iter().position(|v| !v.is_finite()) {
-                return Err(non_finite(format!("G[{r}, {j}]")));
+            // One pass gives the norm and, through it, finiteness: a NaN or
+            // ±∞ entry makes ‖g‖² non-finite (so can overflow, told apart below).
+            let norm2 = dot(row, row);
+            if !norm2.is_finite() {
+                return Err(match row.iter().position(|v| !v.is_finite()) {
+                    Some(j) => non_finite(format!("G[{r}, {j}]")),
+                    None => non_finite(format!("G row {r} (norm overflows)")),
+                });
             }
             let b = qp.b[r];
             if b.is_nan() {
@@ -448,16 +486,14 @@ impl Solver {
             if b == f64::NEG_INFINITY {
                 return Err(infeasible(format!("row {r} (bound is -inf)")));
             }
-            let norm1: f64 = row.iter().map(|v| v.abs()).sum();
-            if norm1 == 0.0 {
+            if norm2 == 0.0 {
                 // 0·x ≤ b holds for every x or for none.
                 if b < 0.0 {
                     return Err(infeasible(format!("row {r} (zero row with bound {b} < 0)")));
                 }
                 continue;
             }
-            self.norm1[r] = norm1;
-            self.norm2[r] = dot(row, row).sqrt();
+            self.norm2[r] = norm2.sqrt();
             self.live_rows.push(r);
         }
         Ok(())
@@ -479,20 +515,21 @@ impl Solver {
         for j in 0..n {
             let lj = &self.l[j * n..j * n + j];
             let pivot = qp.h[j * n + j] - dot(lj, lj);
-            // Written so that a NaN pivot fails too.
-            if !(pivot > floor) {
+            // A NaN pivot (overflow in H) fails too.
+            if pivot.is_nan() || pivot <= floor {
                 return Err(QpError::NotPositiveDefinite {
                     pivot: j,
                     value: pivot,
                 });
             }
             let ljj = pivot.sqrt();
+            let inv = 1.0 / ljj;
             self.l[j * n + j] = ljj;
             // Column j below the diagonal: L[i][j] = (H[i][j] − L[i][..j]·L[j][..j]) / L[j][j].
             for i in j + 1..n {
                 let (above, below) = self.l.split_at_mut(i * n);
                 let s = dot(&below[..j], &above[j * n..j * n + j]);
-                below[j] = (qp.h[i * n + j] - s) / ljj;
+                below[j] = (qp.h[i * n + j] - s) * inv;
             }
         }
         self.invert_l();
@@ -507,10 +544,9 @@ impl Solver {
             let xi = &mut rest[..n];
             xi.fill(0.0);
             let li = &self.l[i * n..i * n + n];
-            for k in 0..i {
-                // Row k of L⁻¹ is zero past column k.
-                axpy(-li[k], &done[k * n..k * n + k + 1], &mut xi[..k + 1]);
-            }
+            // Rows k < i of L⁻¹ are zero past column k, so their first i
+            // entries are all that matter.
+            sub_rows(&mut xi[..i], done, n, &li[..i]);
             xi[i] = 1.0;
             let inv = 1.0 / li[i];
             xi[..i + 1].iter_mut().for_each(|v| *v *= inv);
@@ -520,53 +556,128 @@ impl Solver {
     /// x = −H⁻¹ c = −Jt ᵀ (Jt c), using that Jt = L⁻¹ is lower triangular.
     fn unconstrained_minimum(&mut self, qp: &Qp) {
         let n = self.n;
-        self.x.fill(0.0);
-        for i in 0..n {
-            let row = &self.jt[i * n..i * n + i + 1];
-            let w = dot(row, &qp.c[..i + 1]);
-            axpy(-w, row, &mut self.x[..i + 1]);
+        let w = &mut self.rv;
+        for (i, wi) in w.iter_mut().enumerate() {
+            *wi = dot(&self.jt[i * n..i * n + i + 1], &qp.c[..i + 1]);
         }
+        self.xk.fill(0.0);
+        sub_rows(&mut self.xk, &self.jt, n, w);
     }
 
-    /// The inactive constraint with the largest violation per unit normal
-    /// (distance to its hyperplane), or None when x is feasible to [`FEAS_TOL`].
-    fn most_violated(&self, qp: &Qp) -> Option<Con> {
-        let n = self.n;
-        let xmax = self.x.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+    /// The next constraint to enforce, or None when x is feasible to the
+    /// tolerance ([`FEAS_TOL`], [`DRIFT_TOL`]).
+    ///
+    /// Any violated constraint keeps G–I correct; the most violated one per
+    /// unit normal (the farthest hyperplane) usually needs the fewest steps.
+    /// A full pass over the rows costs m·n, as much as the rest of an
+    /// iteration, so the choice is made among the constraints that the last
+    /// full pass found violated, re-evaluated at the current x, and a new full
+    /// pass is made only when none of them is violated any more. That pass is
+    /// also what ends the solve, so no violated constraint is missed.
+    fn next_violated(&mut self, qp: &Qp) -> Option<Con> {
+        let unit = self.tolerance_unit();
         let mut best: Option<(f64, Con)> = None;
-        let mut consider = |score: f64, con: Con| {
-            if best.is_none_or(|(s, _)| score > s) {
-                best = Some((score, con));
-            }
-        };
-        for &r in &self.live_rows {
-            if self.active[r] {
-                continue;
-            }
-            let b = qp.b[r];
-            let v = dot(qp.row(r), &self.x) - b;
-            if v > FEAS_TOL * (self.norm1[r] * xmax + b.abs()) {
-                consider(v / self.norm2[r], Con::Row(r));
+        let mut keep = 0;
+        for k in 0..self.candidates.len() {
+            let con = self.candidates[k];
+            if let Some(score) = self.excess(qp, con, unit) {
+                self.candidates[keep] = con;
+                keep += 1;
+                best = better(best, score, con);
             }
         }
-        for i in 0..n {
-            let (x, lo, up) = (self.x[i], qp.lower[i], qp.upper[i]);
-            if lo - x > FEAS_TOL * (xmax + lo.abs()) && !self.active[self.m + i] {
-                consider(lo - x, Con::Lower(i));
-            }
-            if x - up > FEAS_TOL * (xmax + up.abs()) && !self.active[self.m + n + i] {
-                consider(x - up, Con::Upper(i));
-            }
+        self.candidates.truncate(keep);
+        if best.is_none() {
+            best = self.full_scan(qp, unit);
         }
         best.map(|(_, con)| con)
+    }
+
+    /// Puts every inactive violated constraint in `candidates` and returns
+    /// the most violated. Written out per kind of constraint (rather than
+    /// through [`excess`](Solver::excess)) because this is the inner loop.
+    fn full_scan(&mut self, qp: &Qp, unit: f64) -> Option<(f64, Con)> {
+        let Solver {
+            xk: x,
+            active,
+            live_rows,
+            norm2,
+            candidates,
+            m,
+            n,
+            ..
+        } = self;
+        candidates.clear();
+        let mut best = None;
+        let mut found = |score: f64, con: Con| {
+            candidates.push(con);
+            best = better(best, score, con);
+        };
+        for &r in live_rows.iter() {
+            let b = qp.b[r];
+            let v = dot(qp.row(r), x) - b;
+            if v > norm2[r] * unit + FEAS_TOL * b.abs() && !active[r] {
+                found(v / norm2[r], Con::Row(r));
+            }
+        }
+        for (i, &xi) in x.iter().enumerate() {
+            let (lo, up) = (qp.lower[i], qp.upper[i]);
+            if lo - xi > unit + FEAS_TOL * lo.abs() && !active[*m + i] {
+                found(lo - xi, Con::Lower(i));
+            }
+            if xi - up > unit + FEAS_TOL * up.abs() && !active[*m + *n + i] {
+                found(xi - up, Con::Upper(i));
+            }
+        }
+        best
+    }
+
+    /// The feasibility tolerance per unit norm of a constraint's normal at
+    /// the current x, `FEAS_TOL · ‖x‖₂ + DRIFT_TOL · X` (see [`FEAS_TOL`] and
+    /// [`DRIFT_TOL`]); updates X, the largest ‖x‖₂ seen. The same for bounds
+    /// as for rows: x_i is updated with all of x.
+    fn tolerance_unit(&mut self) -> f64 {
+        let norm = dot(&self.xk, &self.xk).sqrt();
+        self.x_scale = self.x_scale.max(norm);
+        FEAS_TOL * norm + DRIFT_TOL * self.x_scale
+    }
+
+    /// The violation per unit normal when `con` is inactive and violated
+    /// beyond the tolerance (`unit` per unit normal, plus `FEAS_TOL · |β|`),
+    /// else None. Infinite bounds are never violated.
+    #[inline]
+    fn excess(&self, qp: &Qp, con: Con, unit: f64) -> Option<f64> {
+        if self.active[con.id(self.m, self.n)] {
+            return None;
+        }
+        let (v, tol, norm) = match con {
+            Con::Row(r) => {
+                let b = qp.b[r];
+                let norm = self.norm2[r];
+                (
+                    dot(qp.row(r), &self.xk) - b,
+                    norm * unit + FEAS_TOL * b.abs(),
+                    norm,
+                )
+            }
+            Con::Lower(i) => {
+                let lo = qp.lower[i];
+                (lo - self.xk[i], unit + FEAS_TOL * lo.abs(), 1.0)
+            }
+            Con::Upper(i) => {
+                let up = qp.upper[i];
+                (self.xk[i] - up, unit + FEAS_TOL * up.abs(), 1.0)
+            }
+        };
+        (v > tol).then(|| v / norm)
     }
 
     /// `a · x − β` for a constraint: positive when violated.
     fn violation(&self, qp: &Qp, con: Con) -> f64 {
         match con {
-            Con::Row(r) => dot(qp.row(r), &self.x) - qp.b[r],
-            Con::Lower(i) => qp.lower[i] - self.x[i],
-            Con::Upper(i) => self.x[i] - qp.upper[i],
+            Con::Row(r) => dot(qp.row(r), &self.xk) - qp.b[r],
+            Con::Lower(i) => qp.lower[i] - self.xk[i],
+            Con::Upper(i) => self.xk[i] - qp.upper[i],
         }
     }
 
@@ -598,7 +709,6 @@ impl Solver {
     /// either with `p` added (full step) or with an active constraint dropped
     /// because its multiplier reached zero (partial step).
     fn enforce(&mut self, qp: &Qp, p: Con, limit: usize, stats: &mut Stats) -> Result<(), QpError> {
-        let n = self.n;
         let mut u_p = 0.0;
         loop {
             if stats.iterations >= limit {
@@ -628,19 +738,18 @@ impl Solver {
             let t = t1.min(t2);
             if !dependent {
                 self.primal_direction();
-                axpy(t, &self.z, &mut self.x);
+                axpy(t, &self.z, &mut self.xk);
             }
             for (uj, rj) in self.u[..q].iter_mut().zip(&self.rv[..q]) {
                 *uj = (*uj - t * rj).max(0.0);
             }
             u_p += t;
             if t2 <= t1 {
-                self.add(p, u_p);
+                self.add(p, u_p, d2);
                 return Ok(());
             }
             self.drop_active(k);
             stats.drops += 1;
-            debug_assert!(self.q < n);
         }
     }
 
@@ -648,9 +757,7 @@ impl Solver {
     fn primal_direction(&mut self) {
         let n = self.n;
         self.z.fill(0.0);
-        for j in self.q..n {
-            axpy(-self.d[j], &self.jt[j * n..j * n + n], &mut self.z);
-        }
+        sub_rows(&mut self.z, &self.jt[self.q * n..], n, &self.d[self.q..]);
     }
 
     /// rv = R⁻¹ d₁ by back substitution over the columns of R.
@@ -659,43 +766,59 @@ impl Solver {
         self.rv[..q].copy_from_slice(&self.d[..q]);
         for k in (0..q).rev() {
             let col = &self.r[k * n..k * n + k + 1];
-            self.rv[k] /= col[k];
+            self.rv[k] *= self.rinv[k];
             let rk = self.rv[k];
             axpy(-rk, &col[..k], &mut self.rv[..k]);
         }
     }
 
     /// min over active j with rv_j > 0 of u_j / rv_j, and its position.
+    /// Candidates are compared as u_j·r_best < u_best·r_j (both r > 0), so
+    /// that only the winner costs a division.
     fn blocking_multiplier(&self) -> (f64, usize) {
-        let mut best = (f64::INFINITY, 0);
+        let (mut best_u, mut best_r, mut best_k) = (1.0, 0.0, 0);
         for (j, (&uj, &rj)) in self.u[..self.q].iter().zip(&self.rv[..self.q]).enumerate() {
-            if rj > 0.0 && uj / rj < best.0 {
-                best = (uj / rj, j);
+            if rj > 0.0 && uj * best_r < best_u * rj {
+                (best_u, best_r, best_k) = (uj, rj, j);
             }
         }
-        best
+        if best_r > 0.0 {
+            (best_u / best_r, best_k)
+        } else {
+            (f64::INFINITY, 0)
+        }
     }
 
-    /// Appends `p` to the active set: rotations from the bottom fold d₂ into
-    /// d_q (so columns q+1.. of J stay orthogonal to the new normal), and the
-    /// rotated d₁..d_q becomes column q of R.
-    fn add(&mut self, p: Con, u_p: f64) {
+    /// Appends `p` to the active set. An orthogonal P with P d₂ = β e₁ turns
+    /// J₂ into J₂ P, so that columns q+1.. of J are orthogonal to the new normal
+    /// and (d₁, β) becomes column q of R.
+    ///
+    /// P is one Householder reflection I − 2vvᵀ/vᵀv (v = d₂ − β e₁), not the
+    /// chain of n−q−1 Givens rotations of the textbook update: J₂ v, which the
+    /// reflection needs, is −z − β·(column q of J) with the z of the step just
+    /// taken, so the update is a single rank-1 change of J₂, n(n−q)
+    /// multiply-adds instead of ~6n(n−q) flops plus n−q square roots. Both are
+    /// orthogonal, hence equally stable. `d2` is ‖d₂‖², `z` must be −J₂d₂.
+    fn add(&mut self, p: Con, u_p: f64, d2: f64) {
         let (n, q) = (self.n, self.q);
-        for j in (q + 1..n).rev() {
-            let (a, b) = (self.d[j - 1], self.d[j]);
-            if b == 0.0 {
-                continue;
-            }
-            // sqrt rather than hypot: the entries are O(‖a‖ / √λmin(H)), far
-            // from overflow, and hypot is several times slower.
-            let h = (a * a + b * b).sqrt();
-            let (c, s) = (a / h, b / h);
-            self.d[j - 1] = h;
-            self.d[j] = 0.0;
-            let (top, bottom) = self.jt.split_at_mut(j * n);
-            rotate(&mut top[(j - 1) * n..], &mut bottom[..n], c, s);
+        let norm = d2.sqrt();
+        let dq = self.d[q];
+        // β takes the sign opposite to d_q so that v_q = d_q − β does not cancel.
+        let beta = if dq >= 0.0 { -norm } else { norm };
+        self.d[q] = dq - beta;
+        let vtv = 2.0 * norm * (norm + dq.abs());
+        // w = J₂ v, kept in z.
+        let (jq, z) = (&self.jt[q * n..q * n + n], &mut self.z);
+        z.iter_mut()
+            .zip(jq)
+            .for_each(|(zi, ji)| *zi = -*zi - beta * ji);
+        for j in q..n {
+            let f = -2.0 * self.d[j] / vtv;
+            axpy(f, &self.z, &mut self.jt[j * n..j * n + n]);
         }
+        self.d[q] = beta;
         self.r[q * n..q * n + q + 1].copy_from_slice(&self.d[..q + 1]);
+        self.rinv[q] = 1.0 / beta;
         self.act[q] = p;
         self.u[q] = u_p;
         self.active[p.id(self.m, n)] = true;
@@ -720,6 +843,8 @@ impl Solver {
             if b == 0.0 {
                 continue;
             }
+            // sqrt rather than hypot: R's entries are O(‖a‖ / √λmin(H)), far
+            // from overflow, and hypot is several times slower.
             let h = (a * a + b * b).sqrt();
             let (c, s) = (a / h, b / h);
             self.r[j * n + j] = h;
@@ -731,6 +856,9 @@ impl Solver {
             let (top, bottom) = self.jt.split_at_mut((j + 1) * n);
             rotate(&mut top[j * n..], &mut bottom[..n], c, s);
         }
+        for j in k..q - 1 {
+            self.rinv[j] = 1.0 / self.r[j * n + j];
+        }
         self.q = q - 1;
     }
 
@@ -738,7 +866,7 @@ impl Solver {
     fn publish(&mut self, qp: &Qp, stats: &mut Stats) {
         let (n, m) = (self.n, self.m);
         self.x_out.clear();
-        self.x_out.extend_from_slice(&self.x);
+        self.x_out.extend_from_slice(&self.xk);
         self.rows_out.clear();
         self.rows_out.resize(m, 0.0);
         self.bounds_out.clear();
@@ -759,7 +887,16 @@ impl Solver {
                 }
             }
         }
-        stats.objective = objective(qp, &self.x);
+        stats.objective = objective(qp, &self.xk);
+    }
+}
+
+/// Keeps the higher-scoring of `best` and (score, con); ties keep `best`,
+/// so the lowest index wins.
+fn better(best: Option<(f64, Con)>, score: f64, con: Con) -> Option<(f64, Con)> {
+    match best {
+        Some((s, _)) if s >= score => best,
+        _ => Some((score, con)),
     }
 }
 
@@ -798,31 +935,67 @@ fn infeasible(constraint: String) -> QpError {
     QpError::Infeasible { constraint }
 }
 
-/// Dot product with four accumulators, so that the compiler can vectorise it
-/// (a single running sum fixes the order of additions and blocks that).
+/// Dot product with eight accumulators, so that the compiler can vectorise
+/// it and the additions do not wait on each other (a single running sum fixes
+/// the order of additions and makes a length-26 product latency-bound).
 fn dot(a: &[f64], b: &[f64]) -> f64 {
     let len = a.len().min(b.len());
     let (a, b) = (&a[..len], &b[..len]);
-    let mut acc = [0.0; 4];
-    let (ac, bc) = (a.chunks_exact(4), b.chunks_exact(4));
-    let tail: f64 = ac
-        .remainder()
-        .iter()
-        .zip(bc.remainder())
-        .map(|(x, y)| x * y)
-        .sum();
+    let mut acc = [0.0; 8];
+    let (ac, bc) = (a.chunks_exact(8), b.chunks_exact(8));
+    let (ar, br) = (ac.remainder(), bc.remainder());
     for (x, y) in ac.zip(bc) {
-        for k in 0..4 {
+        for k in 0..8 {
             acc[k] += x[k] * y[k];
         }
     }
-    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
+    for (k, (x, y)) in ar.iter().zip(br).enumerate() {
+        acc[k] += x * y;
+    }
+    ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7]))
+}
+
+/// Whether every entry is finite: `v · 0` is 0 for finite v and NaN for NaN
+/// or ±∞, and the sum of those is NaN exactly when one is (no overflow).
+fn all_finite(a: &[f64]) -> bool {
+    let mut acc = [0.0; 8];
+    let chunks = a.chunks_exact(8);
+    let tail: f64 = chunks.remainder().iter().map(|v| v * 0.0).sum();
+    for x in chunks {
+        for k in 0..8 {
+            acc[k] += x[k] * 0.0;
+        }
+    }
+    (acc.iter().sum::<f64>() + tail).is_finite()
 }
 
 /// y += alpha · x.
 fn axpy(alpha: f64, x: &[f64], y: &mut [f64]) {
     for (yi, xi) in y.iter_mut().zip(x) {
         *yi += alpha * xi;
+    }
+}
+
+/// y −= Σ_k coef[k] · row k, row k being `mat[k * stride..][..y.len()]`.
+/// Four rows a pass, so y is loaded and stored once per four rows rather
+/// than once per row as a chain of axpys would.
+fn sub_rows(y: &mut [f64], mat: &[f64], stride: usize, coef: &[f64]) {
+    let len = y.len();
+    let row = |k: usize| &mat[k * stride..k * stride + len];
+    let blocks = coef.len() / 4 * 4;
+    for k in (0..blocks).step_by(4) {
+        let (c0, c1, c2, c3) = (coef[k], coef[k + 1], coef[k + 2], coef[k + 3]);
+        let rows = row(k)
+            .iter()
+            .zip(row(k + 1))
+            .zip(row(k + 2))
+            .zip(row(k + 3));
+        for (yi, (((a, b), c), d)) in y.iter_mut().zip(rows) {
+            *yi -= (c0 * a + c1 * b) + (c2 * c + c3 * d);
+        }
+    }
+    for (k, &c) in coef.iter().enumerate().skip(blocks) {
+        axpy(-c, row(k), y);
     }
 }
 
@@ -897,10 +1070,13 @@ mod tests {
     /// A random problem feasible by construction (a point `xf` satisfies every
     /// constraint), whose unconstrained minimiser lies outside, with some
     /// infinite bounds, fixed variables, rows through `xf` (degenerate),
-    /// duplicated and rescaled rows and ignored (+∞) rows.
+    /// duplicated and rescaled rows, ignored (+∞) rows, and rows that are
+    /// positive combinations of two earlier ones but tighter than the two
+    /// imply (violated where both are active, and linearly dependent on them).
     fn random_problem(rng: &mut Rng, n: usize, m: usize) -> Qp {
         let mut qp = Qp::new(n);
-        fill_spd(&mut qp, rng, 10f64.powf(rng.uniform(-3.0, 0.0)));
+        let delta = 10f64.powf(rng.uniform(-3.0, 0.0));
+        fill_spd(&mut qp, rng, delta);
         let xf: Vec<f64> = (0..n).map(|_| rng.uniform(-1.0, 1.0)).collect();
         let xt: Vec<f64> = (0..n).map(|_| rng.uniform(-3.0, 3.0)).collect();
         let c: Vec<f64> = h_times(&qp, &xt)
@@ -925,14 +1101,28 @@ mod tests {
             };
             qp.set_bounds(i, lo, up);
         }
-        let mut last: Option<(Vec<f64>, f64)> = None;
+        let mut rows: Vec<(Vec<f64>, f64)> = Vec::new();
         for _ in 0..m {
             let pick = rng.unit();
-            let (g, b) = match &last {
+            let (g, b) = match rows.last() {
                 Some((g, b)) if pick < 0.05 => (g.clone(), *b),
                 Some((g, b)) if pick < 0.10 => {
                     let s = 10f64.powf(rng.uniform(-3.0, 3.0));
                     (g.iter().map(|v| v * s).collect(), b * s)
+                }
+                Some(_) if pick < 0.18 && rows.len() >= 2 => {
+                    let (i, j) = (rng.int(0, rows.len() - 1), rng.int(0, rows.len() - 1));
+                    let (a, c) = (rng.uniform(0.2, 2.0), rng.uniform(0.2, 2.0));
+                    let g: Vec<f64> = rows[i]
+                        .0
+                        .iter()
+                        .zip(&rows[j].0)
+                        .map(|(u, v)| a * u + c * v)
+                        .collect();
+                    let implied = a * (rows[i].1 - dot(&rows[i].0, &xf))
+                        + c * (rows[j].1 - dot(&rows[j].0, &xf));
+                    let b = dot(&g, &xf) + rng.unit() * implied.min(2.0);
+                    (g, b)
                 }
                 _ => {
                     let g: Vec<f64> = (0..n).map(|_| rng.normal()).collect();
@@ -945,9 +1135,12 @@ mod tests {
                     (g, b)
                 }
             };
-            let b = if rng.unit() < 0.03 { INF } else { b };
-            qp.push_row(&g, b);
-            last = Some((g, b));
+            if rng.unit() < 0.03 {
+                qp.push_row(&g, INF);
+            } else {
+                qp.push_row(&g, b);
+                rows.push((g, b));
+            }
         }
         qp
     }
@@ -955,8 +1148,15 @@ mod tests {
     /// Checks the KKT conditions of `x` with multipliers `mult`, each to `tol`
     /// relative to the size of the terms involved.
     fn assert_kkt(qp: &Qp, x: &[f64], mult: Multipliers, tol: f64, ctx: &str) {
+        assert_kkt_from(qp, x, mult, tol, 0.0, ctx);
+    }
+
+    /// [`assert_kkt`] with every condition measured against an x of size
+    /// `max(‖x‖∞, xref)`: for problems whose free minimiser, of size `xref`,
+    /// lies far from the solution, x holds round-off of ~ε·xref.
+    fn assert_kkt_from(qp: &Qp, x: &[f64], mult: Multipliers, tol: f64, xref: f64, ctx: &str) {
         let (n, m) = (qp.n(), qp.rows());
-        let xmax = x.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        let xmax = x.iter().fold(xref, |a, v| a.max(v.abs()));
         let mut res: Vec<f64> = h_times(qp, x)
             .iter()
             .zip(qp.c())
@@ -964,10 +1164,9 @@ mod tests {
             .collect();
         let mut scale: Vec<f64> = (0..n)
             .map(|i| {
-                (0..n)
-                    .map(|j| (qp.h()[i * n + j] * x[j]).abs())
-                    .sum::<f64>()
-                    + qp.c()[i].abs()
+                let hx: f64 = (0..n).map(|j| (qp.h()[i * n + j] * x[j]).abs()).sum();
+                let href: f64 = (0..n).map(|j| qp.h()[i * n + j].abs() * xref).sum();
+                hx.max(href) + qp.c()[i].abs()
             })
             .collect();
         for r in 0..m {
@@ -1218,10 +1417,11 @@ mod tests {
     /// x₁ + x₂ ≤ 1 and −x₁ − x₂ ≤ −1 make the equality x₁ + x₂ = 1. With
     /// H = I the answer is the projection of the free minimiser −c on that
     /// line: from (2, 0) it is (1.5, −0.5), from (−2, 0) it is (−0.5, 1.5).
-    /// The net multiplier λ₀ − λ₁ is ±0.5.
+    /// The net multiplier λ₀ − λ₁ solves x + c + (λ₀ − λ₁)(1, 1) = 0: 0.5 in the
+    /// first case, −1.5 in the second.
     #[test]
     fn row_and_its_negation_form_an_equality() {
-        for (c0, want, net) in [(-2.0, [1.5, -0.5], 0.5), (2.0, [-0.5, 1.5], -0.5)] {
+        for (c0, want, net) in [(-2.0, [1.5, -0.5], 0.5), (2.0, [-0.5, 1.5], -1.5)] {
             let mut qp = Qp::new(2);
             identity(&mut qp);
             qp.c_mut().copy_from_slice(&[c0, 0.0]);
@@ -1295,6 +1495,32 @@ mod tests {
         expect_infeasible(&qp, "row 0");
     }
 
+    /// x₁ + x₂ ≤ 0 and x₁ − x₂ ≤ 0 give x₁ ≤ 0, against −2x₁ ≤ −1. The last
+    /// row is minus the sum of the first two: once both are active it is
+    /// violated and dependent on them with negative weights, the certificate
+    /// of infeasibility. A third, coupled variable makes the part of its
+    /// normal outside their span round-off rather than exactly zero, which
+    /// DEP_TOL must still call dependent (a primal step along it would be
+    /// ~1e16 long).
+    #[test]
+    fn infeasible_through_a_dependent_row() {
+        let mut qp = Qp::new(3);
+        qp.h_mut()
+            .copy_from_slice(&[2.0, 0.3, 0.5, 0.3, 1.0, 0.2, 0.5, 0.2, 1.5]);
+        qp.c_mut().copy_from_slice(&[-3.0, -0.3, 0.7]);
+        qp.push_row(&[1.0, 1.0, 0.0], 0.0);
+        qp.push_row(&[1.0, -1.0, 0.0], 0.0);
+        qp.push_row(&[-2.0, 0.0, 0.0], -1.0);
+        let mut s = Solver::new();
+        match s.solve(&qp) {
+            Err(QpError::Infeasible { constraint }) => assert_eq!(constraint, "row 2"),
+            other => panic!(
+                "expected Infeasible at row 2, got {other:?} (x = {:?})",
+                s.x()
+            ),
+        }
+    }
+
     /// The row x₁ + x₂ ≥ 3 against the box [0, 1]²: infeasible once both
     /// upper bounds are active, whichever constraint is named.
     #[test]
@@ -1331,7 +1557,8 @@ mod tests {
             qp.push_row(&[1.0, 2.0, 3.0], 1.0);
             qp
         };
-        let cases: [(&str, fn(&mut Qp)); 6] = [
+        type Spoil = fn(&mut Qp);
+        let cases: [(&str, Spoil); 6] = [
             ("c[1]", |qp| qp.c_mut()[1] = f64::NAN),
             ("H[0, 2]", |qp| qp.h_mut()[2] = INF),
             ("G[0, 1]", |qp| qp.g[1] = f64::NAN),
@@ -1371,6 +1598,49 @@ mod tests {
                 }
                 other => panic!("{h:?}: expected NotPositiveDefinite, got {other:?}"),
             }
+        }
+    }
+
+    /// H = v vᵀ + 1e-14·I is positive definite in exact arithmetic but its
+    /// second pivot is ~1e-14, under PIVOT_TOL (1e-12) of the largest
+    /// diagonal entry: refused rather than solved with ~2 correct digits.
+    #[test]
+    fn nearly_singular_hessian_is_refused() {
+        let v = [1.0, 1.0 / 3.0, 0.7];
+        let mut qp = Qp::new(3);
+        for i in 0..3 {
+            for j in 0..3 {
+                qp.h_mut()[i * 3 + j] = v[i] * v[j] + if i == j { 1e-14 } else { 0.0 };
+            }
+        }
+        match Solver::new().solve(&qp) {
+            Err(QpError::NotPositiveDefinite { pivot: 1, value }) => {
+                assert!(value.abs() < 1e-13, "{value}")
+            }
+            other => panic!("expected NotPositiveDefinite at pivot 1, got {other:?}"),
+        }
+    }
+
+    /// min ½(x − 1)²: a bound 1e-12 (relative) below the free minimiser is
+    /// within FEAS_TOL, so nothing is added and x = 1 comes back; 1e-9 below
+    /// is a violation and the bound becomes active.
+    #[test]
+    fn feasibility_tolerance_is_relative() {
+        for (scale, gap, iterations) in [
+            (1.0, 1e-12, 0),
+            (1.0, 1e-9, 1),
+            (1e6, 1e-12, 0),
+            (1e-6, 1e-9, 1),
+        ] {
+            let mut qp = Qp::new(1);
+            qp.h_mut()[0] = 1.0;
+            qp.c_mut()[0] = -scale;
+            let up = scale * (1.0 - gap);
+            qp.set_bounds(0, -INF, up);
+            let (s, st) = solve_ok(&qp);
+            assert_eq!(st.iterations, iterations, "scale {scale}, gap {gap}");
+            let want = if iterations == 0 { scale } else { up };
+            assert_eq!(s.x()[0], want, "scale {scale}, gap {gap}");
         }
     }
 
@@ -1423,8 +1693,93 @@ mod tests {
         );
     }
 
+    /// The free minimiser far away (‖c‖ up to 1e6) and the solution near 0,
+    /// with fixed variables at exactly 0: round-off from the long way in must
+    /// not read as a violated bound (which, against its fixed twin, would be
+    /// reported infeasible).
+    #[test]
+    fn far_start_small_solution() {
+        let mut rng = Rng(77);
+        for case in 0..300 {
+            let n = rng.int(2, 20);
+            let m = rng.int(0, 20);
+            let mut qp = Qp::new(n);
+            let delta = rng.uniform(0.01, 1.0);
+            fill_spd(&mut qp, &mut rng, delta);
+            let scale = 10f64.powf(rng.uniform(0.0, 6.0));
+            let c: Vec<f64> = (0..n).map(|_| scale * rng.normal()).collect();
+            qp.c_mut().copy_from_slice(&c);
+            for i in 0..n {
+                match rng.int(0, 2) {
+                    0 => qp.set_bounds(i, 0.0, 0.0),
+                    1 => qp.set_bounds(i, -1e-3, 1e-3),
+                    _ => qp.set_bounds(i, -1.0, INF),
+                }
+            }
+            for _ in 0..m {
+                let g: Vec<f64> = (0..n).map(|_| rng.normal()).collect();
+                qp.push_row(&g, rng.uniform(0.0, 1e-3));
+            }
+            let mut s = Solver::new();
+            s.solve(&qp).unwrap_or_else(|e| panic!("case {case}: {e}"));
+            assert_kkt(
+                &qp,
+                s.x(),
+                s.multipliers(),
+                1e-8,
+                &format!("far case {case}"),
+            );
+        }
+    }
+
+    /// H = AᵀA + δI with rank-deficient A and δ down to 1e-9 (condition
+    /// numbers up to ~1e12, where PIVOT_TOL starts refusing): still KKT to
+    /// 1e-8, with feasibility measured against the size of the free
+    /// minimiser, which is up to ~1e10 here and whose ε-level round-off x
+    /// keeps.
+    #[test]
+    fn ill_conditioned_hessian() {
+        let mut rng = Rng(31);
+        let mut solved = 0;
+        for case in 0..300 {
+            let (n, m) = (rng.int(2, 30), rng.int(0, 60));
+            let mut qp = random_problem(&mut rng, n, m);
+            let delta = 10f64.powf(rng.uniform(-9.0, -5.0));
+            fill_spd(&mut qp, &mut rng, delta);
+            let mut free = Qp::new(n);
+            free.h_mut().copy_from_slice(qp.h());
+            free.c_mut().copy_from_slice(qp.c());
+            let mut s = Solver::new();
+            let xref = match s.solve(&free) {
+                Ok(_) => s.x().iter().fold(0.0f64, |a, v| a.max(v.abs())),
+                Err(QpError::NotPositiveDefinite { .. }) => continue,
+                Err(e) => panic!("ill case {case}: {e}"),
+            };
+            match s.solve(&qp) {
+                Ok(_) => {
+                    assert_kkt_from(
+                        &qp,
+                        s.x(),
+                        s.multipliers(),
+                        1e-8,
+                        xref,
+                        &format!("ill case {case}"),
+                    );
+                    solved += 1;
+                }
+                Err(QpError::NotPositiveDefinite { .. }) => {}
+                Err(e) => panic!("ill case {case} (n {n}, m {m}): {e}"),
+            }
+        }
+        assert!(
+            solved > 200,
+            "only {solved} of 300 ill-conditioned cases factored"
+        );
+    }
+
     /// Rows rescaled by 1e-6..1e6 leave x unchanged (the tolerances are
-    /// relative to the row norm) and scale the multipliers inversely.
+    /// relative to the row norm). Multipliers are not compared: the random
+    /// problems have duplicate rows, whose split of a multiplier is not unique.
     #[test]
     fn row_scaling_invariance() {
         let mut rng = Rng(99);
@@ -1442,22 +1797,6 @@ mod tests {
             }
             let (other, _) = solve_ok(&scaled);
             assert_close(other.x(), base.x(), 1e-8);
-            let back: Vec<f64> = other
-                .multipliers()
-                .rows
-                .iter()
-                .zip(&scales)
-                .map(|(l, s)| l * s)
-                .collect();
-            let scale = 1.0
-                + base
-                    .multipliers()
-                    .rows
-                    .iter()
-                    .fold(0.0f64, |a, v| a.max(*v));
-            for (a, b) in back.iter().zip(base.multipliers().rows) {
-                assert!((a - b).abs() <= 1e-7 * scale, "{a} vs {b}");
-            }
         }
     }
 
@@ -1557,7 +1896,8 @@ mod tests {
         for case in 0..3000 {
             let n = rng.int(1, 4);
             let mut qp = Qp::new(n);
-            fill_spd(&mut qp, &mut rng, rng.uniform(0.05, 1.0));
+            let delta = rng.uniform(0.05, 1.0);
+            fill_spd(&mut qp, &mut rng, delta);
             let c: Vec<f64> = (0..n).map(|_| 3.0 * rng.normal()).collect();
             qp.c_mut().copy_from_slice(&c);
             let mut left = rng.int(0, 7);
@@ -1577,9 +1917,20 @@ mod tests {
                 };
                 qp.set_bounds(i, lo, up);
             }
-            for _ in 0..left {
-                let g: Vec<f64> = (0..n).map(|_| rng.normal()).collect();
-                qp.push_row(&g, rng.uniform(-1.0, 1.5));
+            for r in 0..left {
+                if r >= 2 && rng.unit() < 0.25 {
+                    // Tighter than a positive combination of two earlier rows.
+                    let (i, j) = (rng.int(0, r - 1), rng.int(0, r - 1));
+                    let (a, c) = (rng.uniform(0.2, 2.0), rng.uniform(0.2, 2.0));
+                    let g: Vec<f64> = (0..n)
+                        .map(|k| a * qp.g()[i * n + k] + c * qp.g()[j * n + k])
+                        .collect();
+                    let b = a * qp.b()[i] + c * qp.b()[j] - rng.uniform(0.0, 0.5);
+                    qp.push_row(&g, b);
+                } else {
+                    let g: Vec<f64> = (0..n).map(|_| rng.normal()).collect();
+                    qp.push_row(&g, rng.uniform(-1.0, 1.5));
+                }
             }
             let oracle = brute_force(&qp);
             let mut s = Solver::new();
@@ -1635,16 +1986,15 @@ mod tests {
     fn warm_solve_does_not_reallocate() {
         fn buffers(s: &Solver) -> Vec<(usize, usize)> {
             let f = |v: &Vec<f64>| (v.as_ptr() as usize, v.capacity());
-            let mut out: Vec<_> = [
-                &s.l, &s.jt, &s.r, &s.x, &s.d, &s.z, &s.rv, &s.u, &s.norm1, &s.norm2,
-            ]
-            .into_iter()
-            .chain([&s.x_out, &s.rows_out, &s.bounds_out])
-            .map(f)
-            .collect();
+            let mut out: Vec<_> = [&s.l, &s.jt, &s.r, &s.xk, &s.d, &s.z, &s.rv, &s.u, &s.norm2]
+                .into_iter()
+                .chain([&s.x_out, &s.rows_out, &s.bounds_out])
+                .map(f)
+                .collect();
             out.push((s.act.as_ptr() as usize, s.act.capacity()));
             out.push((s.active.as_ptr() as usize, s.active.capacity()));
             out.push((s.live_rows.as_ptr() as usize, s.live_rows.capacity()));
+            out.push((s.candidates.as_ptr() as usize, s.candidates.capacity()));
             out
         }
         let mut rng = Rng(11);
