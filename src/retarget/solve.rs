@@ -65,6 +65,9 @@ pub struct Retargeter<'p> {
     solver: Solver,
     poses: Vec<Pose>,
     jac: [Vec<Vector3<f64>>; 4],
+    /// A task's Jacobian rows (one column per variable), and one QP row.
+    task: Vec<Vector3<f64>>,
+    row: Vec<f64>,
 }
 
 /// The slack columns of the box faces: wrist `side`, axis `axis`, upper (0)
@@ -82,6 +85,8 @@ impl<'p> Retargeter<'p> {
             solver: Solver::new(),
             poses: Vec::new(),
             jac: std::array::from_fn(|_| vec![Vector3::zeros(); n]),
+            task: vec![Vector3::zeros(); n],
+            row: Vec::new(),
         }
     }
 
@@ -236,7 +241,7 @@ impl<'p> Retargeter<'p> {
         kin.point_jacobian(&self.poses, arm.shoulder, &ps, js);
         kin.point_jacobian(&self.poses, arm.elbow, &pe, je);
         kin.point_jacobian(&self.poses, arm.wrist, &pw, jw);
-        let mut rows = vec![Vector3::zeros(); n];
+        let rows = &mut self.task;
         for (a, b, ja, jb, goal, cost) in [
             (ps, pe, &*js, &*je, target.upper, settings.upper_arm_cost),
             (pe, pw, &*je, &*jw, target.fore, settings.forearm_cost),
@@ -248,7 +253,7 @@ impl<'p> Retargeter<'p> {
             for j in 0..n {
                 rows[j] = project * (jb[j] - ja[j]);
             }
-            add_task(&mut self.qp, total, &rows, &(goal - u), cost);
+            add_task(&mut self.qp, total, rows, &(goal - u), cost);
         }
         kin.angular_jacobian(&self.poses, arm.palm, jr);
         let rotation = self.poses[arm.palm].rotation;
@@ -273,7 +278,8 @@ impl<'p> Retargeter<'p> {
     /// The wrist box: per wrist and axis, an upper and a lower face row.
     fn box_rows(&mut self, workspace: &WorkspaceBox, n: usize, total: usize) {
         let settings = &self.profile.settings;
-        let mut row = vec![0.0; total];
+        let row = &mut self.row;
+        row.resize(total, 0.0);
         for (side, arm) in self.profile.arms.iter().enumerate() {
             let p = self.poses[arm.wrist].translation;
             let jw = &mut self.jac[2];
@@ -291,7 +297,7 @@ impl<'p> Retargeter<'p> {
                     }
                     let s = slack(n, side, axis, face);
                     row[s] = -1.0;
-                    self.qp.push_row(&row, bound);
+                    self.qp.push_row(row, bound);
                 }
             }
         }
@@ -307,7 +313,8 @@ impl<'p> Retargeter<'p> {
     fn collision_rows(&mut self, n: usize, total: usize) {
         let profile = self.profile;
         let settings = &profile.settings;
-        let mut row = vec![0.0; total];
+        let row = &mut self.row;
+        row.resize(total, 0.0);
         for &(a, b) in &profile.collisions {
             let (ca, cb) = (&profile.capsules[a], &profile.capsules[b]);
             let ends = |p: &super::profile::Point| self.poses[p.frame].apply(&p.offset_m);
