@@ -415,6 +415,13 @@ fn the_parquet_trajectory_holds_the_csv_values_and_metadata() {
         summary["joints"].as_array().unwrap().len(),
         header.len() - 1
     );
+    // The same motion gives the same bytes (the summary alone holds timings).
+    let again = dir.path().join("again");
+    retarget("demo", None, &motion, &again, &[]);
+    for file in ["trajectory.csv", "trajectory.parquet"] {
+        let (a, b) = (std::fs::read(out.join(file)), std::fs::read(again.join(file)));
+        assert_eq!(a.unwrap(), b.unwrap(), "{file}");
+    }
 }
 
 #[test]
