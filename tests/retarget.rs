@@ -419,7 +419,10 @@ fn the_parquet_trajectory_holds_the_csv_values_and_metadata() {
     let again = dir.path().join("again");
     retarget("demo", None, &motion, &again, &[]);
     for file in ["trajectory.csv", "trajectory.parquet"] {
-        let (a, b) = (std::fs::read(out.join(file)), std::fs::read(again.join(file)));
+        let (a, b) = (
+            std::fs::read(out.join(file)),
+            std::fs::read(again.join(file)),
+        );
         assert_eq!(a.unwrap(), b.unwrap(), "{file}");
     }
 }

@@ -268,7 +268,7 @@ impl<'p> Retargeter<'p> {
             add_task(
                 &mut self.qp,
                 total,
-                &rows,
+                rows,
                 &(goal - axis),
                 settings.palm_cost,
             );
@@ -341,7 +341,7 @@ impl<'p> Retargeter<'p> {
             }
             let bound =
                 settings.collision_gain * (clearance - settings.collision_margin_m).max(0.0);
-            self.qp.push_row(&row, bound);
+            self.qp.push_row(row, bound);
         }
     }
 
