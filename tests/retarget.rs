@@ -427,70 +427,59 @@ fn the_parquet_trajectory_holds_the_csv_values_and_metadata() {
     }
 }
 
+/// Runs `retarget --motion MOTION --out OUT` with `args` and checks the exit
+/// code and that stderr holds `message`.
+fn assert_fails(motion: &Path, out: &Path, args: &[&str], code: i32, message: &str) {
+    let mut all = vec![
+        "retarget",
+        "--motion",
+        motion.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    all.extend(args);
+    let output = gestadapt(&all);
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(output.status.code(), Some(code), "{args:?}: {stderr}");
+    assert!(stderr.contains(message), "{args:?}: {stderr}");
+}
+
 #[test]
 fn bad_input_gets_a_clear_error_and_an_unreachable_box_still_a_trajectory() {
     let dir = tempfile::tempdir().unwrap();
     let motion_path = dir.path().join("swing.parquet");
     let mut motion = swing_motion(&motion_path);
-    let run = |args: &[&str]| {
-        let output = gestadapt(args);
-        (
-            output.status.code(),
-            String::from_utf8_lossy(&output.stderr).to_string(),
-        )
-    };
     let out = dir.path().join("out");
-    let (m, o) = (motion_path.to_str().unwrap(), out.to_str().unwrap());
+    let demo = ["--robot", "demo"];
 
     // NaN in the motion: exit 1, naming the file, frame and dimension.
     motion.features[5][10] = f32::NAN;
     let nan_path = dir.path().join("nan.parquet");
     motion.write(&nan_path).unwrap();
-    let (code, stderr) = run(&[
-        "retarget",
-        "--robot",
-        "demo",
-        "--motion",
-        nan_path.to_str().unwrap(),
-        "--out",
-        o,
-    ]);
-    assert_eq!(code, Some(1), "{stderr}");
-    assert!(
-        stderr.contains("nan.parquet: frame 5: feature 10 is NaN"),
-        "{stderr}"
+    assert_fails(
+        &nan_path,
+        &out,
+        &demo,
+        1,
+        "nan.parquet: frame 5: feature 10 is NaN",
     );
 
-    // An empty box: exit 2, naming the bounds.
-    let (code, stderr) = run(&[
-        "retarget",
-        "--robot",
-        "demo",
-        "--motion",
-        m,
-        "--out",
-        o,
-        "--workspace=0.5,0.1,-1,1,-1,1",
-    ]);
-    assert_eq!(code, Some(2), "{stderr}");
-    assert!(
-        stderr.contains("workspace is empty: lx 0.5 > ux 0.1"),
-        "{stderr}"
+    // Bad boxes: exit 2, naming the bounds.
+    let empty = [&demo[..], &["--workspace=0.5,0.1,-1,1,-1,1"]].concat();
+    assert_fails(
+        &motion_path,
+        &out,
+        &empty,
+        2,
+        "workspace is empty: lx 0.5 > ux 0.1",
     );
-    let (code, stderr) = run(&[
-        "retarget",
-        "--robot",
-        "demo",
-        "--motion",
-        m,
-        "--out",
-        o,
-        "--workspace=1,2,3",
-    ]);
-    assert_eq!(code, Some(2), "{stderr}");
-    assert!(
-        stderr.contains("needs 6 values lx,ux,ly,uy,lz,uz, found 3"),
-        "{stderr}"
+    let short = [&demo[..], &["--workspace=1,2,3"]].concat();
+    assert_fails(
+        &motion_path,
+        &out,
+        &short,
+        2,
+        "needs 6 values lx,ux,ly,uy,lz,uz, found 3",
     );
 
     // A box far to the left: unreachable, still a trajectory, the violation
@@ -518,44 +507,27 @@ fn bad_input_gets_a_clear_error_and_an_unreachable_box_still_a_trajectory() {
     // A URDF without a link the profile names: exit 2, naming both.
     let urdf = dir.path().join("renamed.urdf");
     std::fs::write(&urdf, DEMO_URDF.replace("\"left_palm\"", "\"left_hand\"")).unwrap();
-    let (code, stderr) = run(&[
-        "retarget",
-        "--robot",
-        "demo",
-        "--urdf",
-        urdf.to_str().unwrap(),
-        "--motion",
-        m,
-        "--out",
-        o,
-    ]);
-    assert_eq!(code, Some(2), "{stderr}");
-    assert!(
-        stderr
-            .contains("renamed.urdf: no link `left_palm` (the profile names it as the left palm)"),
-        "{stderr}"
-    );
+    let renamed = [&demo[..], &["--urdf", urdf.to_str().unwrap()]].concat();
+    let message = "renamed.urdf: no link `left_palm` (the profile names it as the left palm)";
+    assert_fails(&motion_path, &out, &renamed, 2, message);
 
     // Not a URDF at all, an unknown robot, a real robot without --urdf.
-    let (code, stderr) = run(&[
-        "retarget", "--robot", "demo", "--urdf", m, "--motion", m, "--out", o,
-    ]);
-    assert_eq!(code, Some(2), "{stderr}");
-    assert!(
-        stderr.contains("swing.parquet: cannot read the URDF"),
-        "{stderr}"
+    let not_urdf = [&demo[..], &["--urdf", motion_path.to_str().unwrap()]].concat();
+    assert_fails(
+        &motion_path,
+        &out,
+        &not_urdf,
+        2,
+        "swing.parquet: cannot read the URDF",
     );
-    let (code, stderr) = run(&["retarget", "--robot", "atlas", "--motion", m, "--out", o]);
-    assert_eq!(code, Some(2), "{stderr}");
-    assert!(
-        stderr.contains("no robot profile `atlas` (built in: demo, g1, gr3, reachy2)"),
-        "{stderr}"
-    );
-    let (code, stderr) = run(&["retarget", "--robot", "g1", "--motion", m, "--out", o]);
-    assert_eq!(code, Some(2), "{stderr}");
-    assert!(
-        stderr.contains("--urdf is required for robot `g1`"),
-        "{stderr}"
+    let message = "no robot profile `atlas` (built in: demo, g1, gr3, reachy2)";
+    assert_fails(&motion_path, &out, &["--robot", "atlas"], 2, message);
+    assert_fails(
+        &motion_path,
+        &out,
+        &["--robot", "g1"],
+        2,
+        "--urdf is required for robot `g1`",
     );
 }
 
