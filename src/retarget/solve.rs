@@ -172,7 +172,13 @@ impl<'p> Retargeter<'p> {
                 break;
             }
         }
-        previous.copy_from_slice(&taken);
+        if step.smooth {
+            previous.copy_from_slice(&taken);
+        } else {
+            // The first tick's step is the way from the neutral pose, not a
+            // speed the next tick should keep.
+            previous.fill(0.0);
+        }
         Ok(report)
     }
 
