@@ -183,6 +183,6 @@ fn profile_json(profile: &gestadapt::retarget::profile::Profile) -> serde_json::
         "workspace_origin_m": profile.workspace_origin_m.as_slice(),
         "capsules": profile.capsules.iter().map(|c| &c.name).collect::<Vec<_>>(),
         "collision_pairs": profile.collisions.len(),
-        "settings": format!("{:?}", profile.settings),
+        "settings": profile.settings,
     })
 }

@@ -6,10 +6,10 @@
 //! differences of unit vectors (≈ radians for small errors), wrist slacks
 //! are metres.
 
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 /// Weights, gains and limits of the per-frame QP.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Settings {
     /// Cost of the upper-arm (shoulder→elbow) direction task.
