@@ -24,6 +24,7 @@ pub mod motion_file;
 pub mod npz;
 pub mod parquet_file;
 pub mod pickle;
+pub mod plot;
 pub mod resample;
 pub mod retarget;
 pub mod scan;

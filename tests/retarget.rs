@@ -415,6 +415,14 @@ fn the_parquet_trajectory_holds_the_csv_values_and_metadata() {
         summary["joints"].as_array().unwrap().len(),
         header.len() - 1
     );
+    // The wrist figures are PNGs.
+    for figure in ["wrists_front.png", "wrists_side.png"] {
+        let bytes = std::fs::read(out.join(figure)).unwrap();
+        assert!(
+            bytes.starts_with(b"\x89PNG\r\n\x1a\n") && bytes.len() > 10_000,
+            "{figure}"
+        );
+    }
     // The same motion gives the same bytes (the summary alone holds timings).
     let again = dir.path().join("again");
     retarget("demo", None, &motion, &again, &[]);

@@ -147,6 +147,10 @@ pub struct Retargeted {
     pub times_s: Vec<f64>,
     /// Joint values, `run.q[tick * n + j]`.
     pub run: Run,
+    /// The same retargeting without the box (when there is one).
+    pub before: Option<Run>,
+    /// The box, in the robot base frame.
+    pub workspace: Option<WorkspaceBox>,
 }
 
 /// Retargets `motion` (read from `path`) onto `profile`'s robot.
@@ -204,6 +208,8 @@ pub fn retarget(
         summary,
         times_s,
         run,
+        before,
+        workspace,
     })
 }
 

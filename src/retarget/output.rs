@@ -1,7 +1,10 @@
 //! Writes a retargeted trajectory: `trajectory.parquet` and
 //! `trajectory.csv` (a `time_s` column, then one column per joint in
-//! radians, or metres for a prismatic joint, named as in the URDF) and
-//! `summary.json`, each through a temporary file and a rename.
+//! radians, or metres for a prismatic joint, named as in the URDF),
+//! `summary.json`, and two figures of the wrist paths in the robot base
+//! frame, front (y–z) and side (x–z), with the box drawn and the paths
+//! without it beside those with it. Each file goes through a temporary
+//! file and a rename.
 
 use std::fs::File;
 use std::path::{Path, PathBuf};
@@ -33,10 +36,18 @@ pub enum OutputError {
     },
     #[error("{path}: {source}")]
     Csv { path: PathBuf, source: csv::Error },
+    #[error(transparent)]
+    Plot(#[from] crate::plot::PlotError),
 }
 
 /// The files written into the output directory.
-pub const FILES: [&str; 3] = ["trajectory.parquet", "trajectory.csv", "summary.json"];
+pub const FILES: [&str; 5] = [
+    "trajectory.parquet",
+    "trajectory.csv",
+    "summary.json",
+    "wrists_front.png",
+    "wrists_side.png",
+];
 
 /// Writes the three files into `dir` (created if needed).
 pub fn write(dir: &Path, result: &Retargeted) -> Result<(), OutputError> {
@@ -51,7 +62,65 @@ pub fn write(dir: &Path, result: &Retargeted) -> Result<(), OutputError> {
     let mut json = serde_json::to_vec_pretty(&result.summary).expect("the summary serialises");
     json.push(b'\n');
     crate::atomic::write(&summary, &json).map_err(io(&summary))?;
+    write_figures(dir, result)?;
     Ok(())
+}
+
+/// The wrist paths seen from the front (y, z) and the side (x, z).
+fn write_figures(dir: &Path, result: &Retargeted) -> Result<(), OutputError> {
+    use crate::plot::{scatter, Series};
+    let robot = &result.summary.robot;
+    let wrists = |run: &super::solve::Run, axis: usize, label: &str| Series {
+        label: label.to_string(),
+        points: run
+            .ticks
+            .iter()
+            .flat_map(|t| t.wrists_m.iter().map(|w| [w[axis] as f32, w.z as f32]))
+            .collect(),
+    };
+    for (file, axis, name, view) in [
+        (FILES[3], 1, "y (m, robot's left)", "front"),
+        (FILES[4], 0, "x (m, forward)", "side"),
+    ] {
+        let mut series = Vec::new();
+        if let Some(before) = &result.before {
+            series.push(wrists(before, axis, "wrists without the box"));
+        }
+        let label = if result.workspace.is_some() {
+            "wrists with the box"
+        } else {
+            "wrists"
+        };
+        series.push(wrists(&result.run, axis, label));
+        if let Some(b) = &result.workspace {
+            series.push(Series {
+                label: "box".into(),
+                points: rectangle(
+                    (b.lower_m[axis], b.lower_m.z),
+                    (b.upper_m[axis], b.upper_m.z),
+                ),
+            });
+        }
+        let title = format!("{robot}: wrist paths, {view} view (base frame)");
+        scatter(&dir.join(file), &title, name, "z (m, up)", &series)?;
+    }
+    Ok(())
+}
+
+/// Points along a rectangle's edges, dense enough to read as its outline.
+fn rectangle(lower: (f64, f64), upper: (f64, f64)) -> Vec<[f32; 2]> {
+    const PER_EDGE: usize = 200;
+    let corners = [lower, (upper.0, lower.1), upper, (lower.0, upper.1), lower];
+    corners
+        .windows(2)
+        .flat_map(|edge| {
+            let ((x0, y0), (x1, y1)) = (edge[0], edge[1]);
+            (0..PER_EDGE).map(move |i| {
+                let t = i as f64 / PER_EDGE as f64;
+                [(x0 + (x1 - x0) * t) as f32, (y0 + (y1 - y0) * t) as f32]
+            })
+        })
+        .collect()
 }
 
 fn write_parquet(path: &Path, result: &Retargeted) -> Result<(), OutputError> {

@@ -8,13 +8,12 @@
 //! for motion); [`tables`] makes the per-corpus tables with polars;
 //! [`nearest`], [`coverage`] and [`pca`] are the analyses; [`integrity`]
 //! checks the files; [`report`] writes `report.md`, `report.json` and the
-//! figures through [`plot`].
+//! figures through [`crate::plot`].
 
 pub mod coverage;
 pub mod integrity;
 pub mod nearest;
 pub mod pca;
-pub mod plot;
 pub mod read;
 pub mod report;
 pub mod tables;
@@ -61,7 +60,7 @@ pub enum StatsError {
     #[error("{0}")]
     Shape(String),
     #[error(transparent)]
-    Plot(#[from] plot::PlotError),
+    Plot(#[from] crate::plot::PlotError),
 }
 
 /// The analyses' settings (the report prints them).

@@ -6,9 +6,9 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
-use super::plot::{self, Bars, Outline, Series};
 use super::tables::Quantiles;
 use super::{Report, StatsError, Views, ENVELOPE_NAMES};
+use crate::plot::{self, Bars, Outline, Series};
 
 /// The paper's dataset (§III-C), for the side-by-side lines.
 const PAPER_CANDIDATES: u64 = 799_996;

@@ -1,4 +1,4 @@
-//! PNG figures for the statistics report: scatter plots, heatmaps with contour outlines,
+//! PNG figures for the statistics report and the retargeting: scatter plots, heatmaps with contour outlines,
 //! stacked bar charts and overlaid histograms. Owns drawing only; the numbers come from the
 //! caller.
 //!
