@@ -771,3 +771,29 @@ fn mujoco_finds_no_limit_violation_in_a_retargeted_sample() {
     let frames = replayed["frames"].as_array().unwrap();
     assert_eq!(frames.len() as u64, summary["ticks"].as_u64().unwrap());
 }
+
+#[test]
+fn a_motion_file_pyarrow_rewrote_with_its_default_snappy_retargets_the_same() {
+    let test = "a_motion_file_pyarrow_rewrote_with_its_default_snappy_retargets_the_same";
+    if !python_has(test, &["pyarrow"]) {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let motion = dir.path().join("swing.parquet");
+    swing_motion(&motion);
+    let snappy = dir.path().join("snappy.parquet");
+    // pyarrow's default codec is snappy; the schema metadata travels along.
+    let code = "import sys, pyarrow.parquet as pq; pq.write_table(pq.read_table(sys.argv[1]), sys.argv[2])";
+    let status = Command::new("python3")
+        .args(["-c", code])
+        .arg(&motion)
+        .arg(&snappy)
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let (a, b) = (dir.path().join("a"), dir.path().join("b"));
+    retarget("demo", None, &motion, &a, &[]);
+    retarget("demo", None, &snappy, &b, &[]);
+    let csv = |d: &Path| std::fs::read(d.join("trajectory.csv")).unwrap();
+    assert_eq!(csv(&a), csv(&b));
+}
