@@ -11,78 +11,7 @@ use gestadapt::build::window::{AUDIO_SAMPLES, STORED};
 use gestadapt::build::BuildJson;
 use gestadapt::features::FEATURE_DIM;
 
-use crate::common::{gestadapt, json, python_has};
-
-fn s(path: &Path) -> &str {
-    path.to_str().unwrap()
-}
-
-/// Synthetic corpora of `minutes`, scanned and split (30 % test) under `dir`.
-fn prepare(dir: &Path, minutes: &str) -> (Vec<PathBuf>, PathBuf, PathBuf) {
-    let corpora = dir.join("corpora");
-    json(&gestadapt(&[
-        "synth",
-        "--out",
-        s(&corpora),
-        "--minutes",
-        minutes,
-        "--json",
-    ]));
-    let mut scans = Vec::new();
-    for corpus in gestadapt::spec::builtin_names() {
-        let table = dir.join(format!("{corpus}.csv"));
-        let o = gestadapt(&[
-            "-q",
-            "scan",
-            "--corpus",
-            corpus,
-            "--root",
-            s(&corpora.join(corpus)),
-            "--out",
-            s(&table),
-        ]);
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-        scans.push(table);
-    }
-    let split = dir.join("split.csv");
-    let mut args = vec![
-        "-q",
-        "split",
-        "--out",
-        s(&split),
-        "--test-fraction",
-        "0.3",
-        "--scan",
-    ];
-    args.extend(scans.iter().map(|p| s(p)));
-    assert!(gestadapt(&args).status.success());
-    (
-        scans,
-        split,
-        corpora.join("models/smplx/SMPLX_SYNTHETIC.npz"),
-    )
-}
-
-fn build_args<'a>(
-    scans: &'a [PathBuf],
-    split: &'a Path,
-    model: &'a Path,
-    out: &'a Path,
-) -> Vec<&'a str> {
-    let mut args = vec![
-        "-q",
-        "build",
-        "--split",
-        s(split),
-        "--out",
-        s(out),
-        "--smplx-model",
-        s(model),
-        "--scan",
-    ];
-    args.extend(scans.iter().map(|p| s(p)));
-    args
-}
+use crate::common::{build_args, gestadapt, json, prepare, python_has, s};
 
 fn run_build(scans: &[PathBuf], split: &Path, model: &Path, out: &Path, extra: &[&str]) -> Output {
     let mut args = build_args(scans, split, model, out);

@@ -18,4 +18,5 @@ mod smplx_corpora;
 mod stats;
 mod synthetic;
 mod ted;
+mod train;
 mod trinity;

@@ -11,6 +11,7 @@ mod scan;
 mod split;
 mod stats;
 mod synth;
+mod train;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -81,6 +82,9 @@ enum Command {
     /// one QP per control tick with a soft wrist box and hard joint,
     /// velocity and self-collision limits.
     Retarget(retarget::RetargetArgs),
+    /// Train the workspace-conditioned diffusion model on a build's train
+    /// shards (resumable; `--preset tiny` for a CPU).
+    Train(train::TrainArgs),
     /// Run the pipeline on synthetic corpora it writes first (synth, scan,
     /// split, build), reusing what an earlier run over the same directory made.
     Demo(demo::DemoArgs),
@@ -193,6 +197,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Stats(args) => stats::run(args),
         Command::Compare(args) => stats::run_compare(args),
         Command::Retarget(args) => retarget::run(args),
+        Command::Train(args) => train::run(args),
         Command::Demo(args) => demo::run(args),
     }?;
     Ok(ExitCode::SUCCESS)

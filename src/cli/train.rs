@@ -1,0 +1,179 @@
+//! `gestadapt train --shards DIR --out DIR`: trains the diffusion model on a
+//! build's train shards, with a progress bar, a loss log and resumable
+//! checkpoints.
+
+use std::path::PathBuf;
+
+use clap::Args;
+use gestadapt::model::config::{Config, Representation};
+use gestadapt::train::reader::ReaderError;
+use gestadapt::train::{train, Event, TrainError, TrainOptions};
+
+use super::{print_json, UsageError};
+
+#[derive(Args, Debug)]
+pub struct TrainArgs {
+    /// The build directory (its build.json and train/ shards).
+    #[arg(long, value_name = "DIR", required_unless_present = "print_config")]
+    shards: Option<PathBuf>,
+    /// Configuration preset: `paper` (the paper's model and 780k updates)
+    /// or `tiny` (trains on a CPU in minutes).
+    #[arg(
+        long,
+        value_name = "NAME",
+        default_value = "paper",
+        conflicts_with = "config"
+    )]
+    preset: String,
+    /// A configuration file (TOML, as configs/paper.toml) instead of a preset.
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// Train only on these corpora (a single-corpus expert); repeatable.
+    #[arg(long, value_name = "NAME", num_args = 1..)]
+    corpus: Vec<String>,
+    /// Total updates (overrides the configuration; with --resume, extends
+    /// or shortens the run and its learning-rate schedule).
+    #[arg(long, value_name = "N")]
+    steps: Option<u64>,
+    /// Windows per update (overrides the configuration).
+    #[arg(long, value_name = "N")]
+    batch: Option<usize>,
+    /// Seed of the initialisation, data order and noise (overrides).
+    #[arg(long, value_name = "S")]
+    seed: Option<u64>,
+    /// The `no_workspace` ablation: no workspace tokens or cross-attention.
+    #[arg(long)]
+    no_workspace: bool,
+    /// The `holistic` ablation: the 111-D bone directions, one output head.
+    #[arg(long)]
+    holistic: bool,
+    /// Continue the run in --out from its checkpoint (its configuration is
+    /// kept; only --steps may change it).
+    #[arg(long)]
+    resume: bool,
+    /// Stop after update N with a checkpoint, as a time-limited job would
+    /// be stopped; --resume continues.
+    #[arg(long, value_name = "N")]
+    stop_after: Option<u64>,
+    /// Print the outcome as JSON on stdout.
+    #[arg(long)]
+    json: bool,
+    /// Print the resolved configuration (TOML) and exit.
+    #[arg(long)]
+    print_config: bool,
+    /// The run directory: checkpoint.safetensors, config.toml, loss.jsonl.
+    #[arg(long, value_name = "DIR", required_unless_present = "print_config")]
+    out: Option<PathBuf>,
+}
+
+impl TrainArgs {
+    fn changes_config(&self) -> bool {
+        self.config.is_some()
+            || self.preset != "paper"
+            || self.batch.is_some()
+            || self.seed.is_some()
+            || self.no_workspace
+            || self.holistic
+    }
+
+    fn resolved_config(&self) -> anyhow::Result<Config> {
+        let usage = |e: gestadapt::model::config::ConfigError| UsageError(e.to_string());
+        let mut config = match &self.config {
+            Some(path) => Config::read(path).map_err(usage)?,
+            None => Config::preset(&self.preset).map_err(usage)?,
+        };
+        let train = &mut config.train;
+        train.steps = self.steps.unwrap_or(train.steps);
+        train.batch = self.batch.unwrap_or(train.batch);
+        train.seed = self.seed.unwrap_or(train.seed);
+        if self.no_workspace {
+            config.model.workspace = false;
+        }
+        if self.holistic {
+            config.model.representation = Representation::Holistic;
+        }
+        config.validate().map_err(usage)?;
+        Ok(config)
+    }
+}
+
+pub fn run(args: TrainArgs) -> anyhow::Result<()> {
+    let config = args.resolved_config()?;
+    if args.print_config {
+        print!("{}", config.to_toml());
+        return Ok(());
+    }
+    if args.resume && args.changes_config() {
+        return Err(UsageError(
+            "--resume keeps the checkpoint's configuration: drop --preset/--config/--batch/--seed/--no-workspace/--holistic (only --steps may change)".into(),
+        )
+        .into());
+    }
+    let (Some(shards), Some(out)) = (args.shards.clone(), args.out.clone()) else {
+        unreachable!("clap requires --shards and --out without --print-config")
+    };
+    let options = TrainOptions {
+        shards,
+        out,
+        config,
+        corpora: args.corpus.clone(),
+        resume: args.resume,
+        steps: args.steps.filter(|_| args.resume),
+        stop_after: args.stop_after,
+    };
+    let outcome = run_training(&options)?;
+    if args.json {
+        return print_json(&outcome);
+    }
+    println!(
+        "trained {} of {} updates on {} windows ({} parameters), {:.1} s{}",
+        outcome.step,
+        outcome.steps,
+        outcome.windows,
+        outcome.parameters,
+        outcome.seconds,
+        outcome
+            .seconds_per_update
+            .map(|s| format!(" ({s:.3} s per update)"))
+            .unwrap_or_default()
+    );
+    if let (Some(first), Some(last)) = (outcome.first_loss, outcome.last_loss) {
+        println!("loss {first:.4} → {last:.4} (means of the first and last 10 updates)");
+    }
+    println!("checkpoint {}", outcome.checkpoint.display());
+    Ok(())
+}
+
+/// Trains with a progress bar on stderr (hidden when it is not a terminal).
+pub fn run_training(options: &TrainOptions) -> anyhow::Result<gestadapt::train::Outcome> {
+    let bar = indicatif::ProgressBar::new(0).with_style(
+        indicatif::ProgressStyle::with_template(
+            "{bar:30} {pos}/{len} updates, {msg}, {elapsed} (ETA {eta})",
+        )
+        .expect("a valid template"),
+    );
+    let mut on = |event: Event| match event {
+        Event::Started {
+            step,
+            steps,
+            windows,
+            parameters,
+        } => {
+            bar.set_length(steps);
+            bar.set_position(step);
+            log::info!("training on {windows} windows, {parameters} parameters");
+        }
+        Event::Update { step, loss, lr } => {
+            bar.set_position(step);
+            bar.set_message(format!("loss {loss:.4}, lr {lr:.2e}"));
+        }
+        Event::Checkpoint { step } => log::info!("checkpoint at update {step}"),
+    };
+    let outcome = train(options, &mut on).map_err(|e| match e {
+        TrainError::Usage(message) => UsageError(message).into(),
+        e @ TrainError::Reader(ReaderError::Empty { .. }) => UsageError(e.to_string()).into(),
+        other => anyhow::Error::new(other),
+    });
+    bar.finish_and_clear();
+    outcome
+}
