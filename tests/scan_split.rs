@@ -622,10 +622,16 @@ fn demo_runs_every_stage_then_reuses_what_is_done() {
         .unwrap();
     assert!(after < 0.2 * before, "{before} → {after} cm");
     assert!(out.join("retarget/trajectory.csv").is_file());
+    // Last, the tiny model trains on the shards for a short while.
+    let line = first.lines().find(|l| l.starts_with("train  made")).expect(&first);
+    assert!(line.contains("60 updates"), "{line}");
+    let checkpoint = gestadapt::train::checkpoint::load(&out.join("train")).unwrap();
+    assert_eq!(checkpoint.meta.step, 60);
+    assert_eq!(checkpoint.meta.config.model.d_model, 128);
 
     let second = run(&[]);
     assert!(!second.contains("made"), "{second}");
-    assert_eq!(second.matches("reused").count(), 12);
+    assert_eq!(second.matches("reused").count(), 13);
     assert!(second.contains("candidates"), "the funnel again: {second}");
 
     // A lost scan table is remade, and the split and build after it.
@@ -641,12 +647,12 @@ fn demo_runs_every_stage_then_reuses_what_is_done() {
     assert_eq!(std::fs::read(out.join("build/build.json")).unwrap(), build);
 
     let fresh = run(&["--fresh"]);
-    assert_eq!(fresh.matches("made").count(), 12, "{fresh}");
+    assert_eq!(fresh.matches("made").count(), 13, "{fresh}");
 
-    // Another split seed redoes the split, build and report; compare sees
-    // the moved recordings and nothing of the config.
+    // Another split seed redoes the split, build, report and training;
+    // compare sees the moved recordings and nothing of the config.
     let seeded = run(&["--seed", "7"]);
-    assert_eq!(seeded.matches("made").count(), 3, "{seeded}");
+    assert_eq!(seeded.matches("made").count(), 4, "{seeded}");
     let other = dir.path().join("other");
     std::fs::create_dir_all(&other).unwrap();
     let copy = Command::new("cp")
@@ -659,7 +665,7 @@ fn demo_runs_every_stage_then_reuses_what_is_done() {
         .unwrap();
     assert!(copy.success());
     let again = run(&["--seed", "1"]);
-    assert_eq!(again.matches("made").count(), 3, "{again}");
+    assert_eq!(again.matches("made").count(), 4, "{again}");
     let o = gestadapt(&[
         "compare",
         path_str(&out.join("build")),

@@ -1,7 +1,7 @@
 //! `gestadapt demo [--out DIR]`: the whole pipeline on synthetic corpora,
 //! stage by stage (synth → scan → split → build → stats, then retarget of
-//! one synthetic take onto the demo robot), printing where each output
-//! went. A stage whose output exists and is newer than its inputs is reused,
+//! one synthetic take onto the demo robot, then a short `tiny` training run
+//! on the shards), printing where each output went. A stage whose output exists and is newer than its inputs is reused,
 //! so a rerun over the same DIR only redoes what is missing or stale.
 
 use std::path::{Path, PathBuf};
@@ -22,6 +22,9 @@ use super::synth::SYNTHETIC_MODEL;
 /// The demo corpora hold one to four recordings each: at the paper's 5 %
 /// no corpus would have a test side, so the demo holds out 30 %.
 const DEMO_TEST_FRACTION: f64 = 0.3;
+
+/// Updates of the demo's `tiny` training run (about 10 s on 2 cores).
+const DEMO_TRAIN_STEPS: u64 = 60;
 
 #[derive(Args, Debug)]
 pub struct DemoArgs {
@@ -216,7 +219,54 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
         summary["workspace_violation_after_cm"]["mean"].as_f64().unwrap_or(f64::NAN),
         summary["hard_limit_violations"]
     );
+
+    let train_dir = out.join("train");
+    let checkpoint = train_dir.join(gestadapt::train::checkpoint::FILE);
+    let done = if !args.fresh && up_to_date(&checkpoint, std::slice::from_ref(&build_json)) {
+        Done::Reused
+    } else {
+        train_tiny(&build_dir, &train_dir)?;
+        Done::Made
+    };
+    let (first, last, updates) = loss_ends(&train_dir.join("loss.jsonl"))?;
+    println!(
+        "train  {} {} (tiny, {updates} updates, loss {first:.3} → {last:.3})",
+        done.word(),
+        checkpoint.display()
+    );
     Ok(())
+}
+
+/// A fresh `tiny` run of [`DEMO_TRAIN_STEPS`] updates in `dir`.
+fn train_tiny(build_dir: &Path, dir: &Path) -> anyhow::Result<()> {
+    if dir.exists() {
+        std::fs::remove_dir_all(dir).with_context(|| format!("removing {}", dir.display()))?;
+    }
+    let mut config = gestadapt::model::Config::preset("tiny")?;
+    config.train.steps = DEMO_TRAIN_STEPS;
+    let options = gestadapt::train::TrainOptions {
+        shards: build_dir.to_path_buf(),
+        out: dir.to_path_buf(),
+        config,
+        corpora: Vec::new(),
+        resume: false,
+        steps: None,
+        stop_after: None,
+    };
+    super::train::run_training(&options)?;
+    Ok(())
+}
+
+/// Means of the first and last ten losses of a run's log, and its length.
+fn loss_ends(log: &Path) -> anyhow::Result<(f64, f64, usize)> {
+    let text = std::fs::read_to_string(log).with_context(|| format!("reading {}", log.display()))?;
+    let losses: Vec<f64> = text
+        .lines()
+        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok()?["loss"].as_f64())
+        .collect();
+    let mean = |xs: &[f64]| xs.iter().sum::<f64>() / xs.len().max(1) as f64;
+    let n = losses.len();
+    Ok((mean(&losses[..n.min(10)]), mean(&losses[n.saturating_sub(10)..]), n))
 }
 
 /// Converts the first good BEAT take of the scan into a motion file whose

@@ -86,7 +86,8 @@ enum Command {
     /// shards (resumable; `--preset tiny` for a CPU).
     Train(train::TrainArgs),
     /// Run the pipeline on synthetic corpora it writes first (synth, scan,
-    /// split, build), reusing what an earlier run over the same directory made.
+    /// split, build, stats, retarget, train), reusing what an earlier run
+    /// over the same directory made.
     Demo(demo::DemoArgs),
 }
 
