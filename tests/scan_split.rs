@@ -623,7 +623,10 @@ fn demo_runs_every_stage_then_reuses_what_is_done() {
     assert!(after < 0.2 * before, "{before} → {after} cm");
     assert!(out.join("retarget/trajectory.csv").is_file());
     // Last, the tiny model trains on the shards for a short while.
-    let line = first.lines().find(|l| l.starts_with("train  made")).expect(&first);
+    let line = first
+        .lines()
+        .find(|l| l.starts_with("train  made"))
+        .expect(&first);
     assert!(line.contains("60 updates"), "{line}");
     let checkpoint = gestadapt::train::checkpoint::load(&out.join("train")).unwrap();
     assert_eq!(checkpoint.meta.step, 60);

@@ -286,3 +286,70 @@ fn trajectory_schema_matches_the_writer_and_the_summary() {
         }),
     );
 }
+
+#[test]
+fn checkpoint_schema_matches_a_real_run() {
+    use gestadapt::train::checkpoint::{FILE, SCHEMA_VERSION};
+    // Field names read off a real two-update run, so a new field fails
+    // here until the schema lists it.
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let build = crate::train::fixture();
+    let o = crate::common::gestadapt(&[
+        "-q",
+        "train",
+        "--shards",
+        build.to_str().unwrap(),
+        "--preset",
+        "tiny",
+        "--steps",
+        "2",
+        "--batch",
+        "2",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let bytes = std::fs::read(out.join(FILE)).unwrap();
+    let (_, header) = safetensors::SafeTensors::read_metadata(&bytes).unwrap();
+    let meta: serde_json::Value =
+        serde_json::from_str(&header.metadata().as_ref().unwrap()["gestadapt"]).unwrap();
+    let meta_fields: Vec<&String> = meta.as_object().unwrap().keys().collect();
+    let reader_fields: Vec<&String> = meta["reader"].as_object().unwrap().keys().collect();
+    let line = std::fs::read_to_string(out.join("loss.jsonl")).unwrap();
+    let first: serde_json::Value = serde_json::from_str(line.lines().next().unwrap()).unwrap();
+    let log_fields: Vec<&String> = first.as_object().unwrap().keys().collect();
+    let mut prefixes: Vec<String> = header
+        .tensors()
+        .keys()
+        .map(|k| match k.split_once('/') {
+            Some(("normaliser", _)) => k.clone(),
+            Some((prefix, _)) => format!("{prefix}/<parameter>"),
+            None => k.clone(),
+        })
+        .collect();
+    prefixes.sort();
+    prefixes.dedup();
+    check(
+        "checkpoint.json",
+        json!({
+            "schema": SCHEMA_VERSION,
+            "files": {
+                FILE: "safetensors (f32): the weights, both AdamW moments and the normalisation; JSON metadata under the key `gestadapt`",
+                "config.toml": "the resolved configuration (configs/paper.toml's fields)",
+                "loss.jsonl": "one JSON object per update",
+            },
+            "tensors": prefixes,
+            "tensor_meaning": {
+                "model/<parameter>": "a weight of the denoiser, named as src/model/network.rs makes it (e.g. block0.self.q.w, stored (in, out))",
+                "adam_m/<parameter>": "AdamW's first moment of that weight",
+                "adam_v/<parameter>": "AdamW's second moment of that weight",
+                "normaliser/mean": "per-dimension mean of the training frames in the model's representation",
+                "normaliser/std": "per-dimension standard deviation (floored at train.min_std); the model sees (x - mean) / std",
+            },
+            "metadata_fields": meta_fields,
+            "reader_fields": reader_fields,
+            "loss_log_fields": log_fields,
+        }),
+    );
+}

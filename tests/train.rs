@@ -22,7 +22,7 @@ use crate::common::{build_args, gestadapt, json, prepare, s};
 
 /// A build of one minute per synthetic corpus, made once per test run:
 /// small shards and row groups so the reader has several of each.
-fn fixture() -> &'static Path {
+pub fn fixture() -> &'static Path {
     static BUILD: OnceLock<PathBuf> = OnceLock::new();
     BUILD.get_or_init(|| {
         let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("train-fixture");
