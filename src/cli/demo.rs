@@ -247,7 +247,7 @@ fn train_tiny(build_dir: &Path, dir: &Path) -> anyhow::Result<()> {
     let options = gestadapt::train::TrainOptions {
         shards: build_dir.to_path_buf(),
         out: dir.to_path_buf(),
-        config,
+        config: Some(config),
         corpora: Vec::new(),
         resume: false,
         steps: None,
@@ -259,14 +259,19 @@ fn train_tiny(build_dir: &Path, dir: &Path) -> anyhow::Result<()> {
 
 /// Means of the first and last ten losses of a run's log, and its length.
 fn loss_ends(log: &Path) -> anyhow::Result<(f64, f64, usize)> {
-    let text = std::fs::read_to_string(log).with_context(|| format!("reading {}", log.display()))?;
+    let text =
+        std::fs::read_to_string(log).with_context(|| format!("reading {}", log.display()))?;
     let losses: Vec<f64> = text
         .lines()
         .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok()?["loss"].as_f64())
         .collect();
     let mean = |xs: &[f64]| xs.iter().sum::<f64>() / xs.len().max(1) as f64;
     let n = losses.len();
-    Ok((mean(&losses[..n.min(10)]), mean(&losses[n.saturating_sub(10)..]), n))
+    Ok((
+        mean(&losses[..n.min(10)]),
+        mean(&losses[n.saturating_sub(10)..]),
+        n,
+    ))
 }
 
 /// Converts the first good BEAT take of the scan into a motion file whose

@@ -31,8 +31,8 @@ pub struct TrainArgs {
     /// Train only on these corpora (a single-corpus expert); repeatable.
     #[arg(long, value_name = "NAME", num_args = 1..)]
     corpus: Vec<String>,
-    /// Total updates (overrides the configuration; with --resume, extends
-    /// or shortens the run and its learning-rate schedule).
+    /// Total updates (overrides the configuration; with --resume it extends
+    /// or shortens the run and stretches its learning-rate schedule).
     #[arg(long, value_name = "N")]
     steps: Option<u64>,
     /// Windows per update (overrides the configuration).
@@ -47,8 +47,9 @@ pub struct TrainArgs {
     /// The `holistic` ablation: the 111-D bone directions, one output head.
     #[arg(long)]
     holistic: bool,
-    /// Continue the run in --out from its checkpoint (its configuration is
-    /// kept; only --steps may change it).
+    /// Continue the run in --out from its checkpoint. Its configuration is
+    /// kept: the same command line with --resume added works; a different
+    /// configuration is refused; only --steps may change.
     #[arg(long)]
     resume: bool,
     /// Stop after update N with a checkpoint, as a time-limited job would
@@ -103,22 +104,18 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         print!("{}", config.to_toml());
         return Ok(());
     }
-    if args.resume && args.changes_config() {
-        return Err(UsageError(
-            "--resume keeps the checkpoint's configuration: drop --preset/--config/--batch/--seed/--no-workspace/--holistic (only --steps may change)".into(),
-        )
-        .into());
-    }
     let (Some(shards), Some(out)) = (args.shards.clone(), args.out.clone()) else {
         unreachable!("clap requires --shards and --out without --print-config")
     };
     let options = TrainOptions {
         shards,
         out,
-        config,
+        // On resume a configuration given on the command line is checked
+        // against the checkpoint's; none given keeps it.
+        config: (!args.resume || args.changes_config()).then_some(config),
         corpora: args.corpus.clone(),
         resume: args.resume,
-        steps: args.steps.filter(|_| args.resume),
+        steps: args.steps,
         stop_after: args.stop_after,
     };
     let outcome = run_training(&options)?;

@@ -39,13 +39,15 @@ pub struct TrainOptions {
     pub shards: PathBuf,
     /// The run directory.
     pub out: PathBuf,
-    /// The configuration of a new run (a resumed run keeps its own).
-    pub config: Config,
+    /// The configuration of a new run. On resume, `None` keeps the
+    /// checkpoint's; a given one must equal it (`train.steps` aside).
+    pub config: Option<Config>,
     /// Train only on these corpora (empty: all).
     pub corpora: Vec<String>,
     /// Continue the run in `out` from its checkpoint.
     pub resume: bool,
-    /// On resume: a new total of updates (the schedule stretches with it).
+    /// Total updates, overriding the configuration's (on resume it may
+    /// extend or shorten the run; the schedule stretches with it).
     pub steps: Option<u64>,
     /// Stop (with a checkpoint) after this update, as if interrupted.
     pub stop_after: Option<u64>,
@@ -176,6 +178,16 @@ fn start(options: &TrainOptions) -> Result<Run, TrainError> {
                 options.out.display()
             )));
         }
+        if let Some(given) = &options.config {
+            let mut given = given.clone();
+            given.train.steps = meta.config.train.steps;
+            if given != meta.config {
+                return Err(TrainError::Usage(format!(
+                    "the configuration given differs from the one the run in {} was started with; drop it (--resume keeps the checkpoint's, only --steps may change) or choose another --out",
+                    options.out.display()
+                )));
+            }
+        }
         if let Some(steps) = options.steps {
             meta.config.train.steps = steps;
         }
@@ -205,7 +217,13 @@ fn start(options: &TrainOptions) -> Result<Run, TrainError> {
             options.out.display()
         )));
     }
-    let config = options.config.clone();
+    let mut config = options
+        .config
+        .clone()
+        .ok_or_else(|| TrainError::Usage("a new run needs a configuration".into()))?;
+    if let Some(steps) = options.steps {
+        config.train.steps = steps;
+    }
     config
         .validate()
         .map_err(|e| TrainError::Usage(e.to_string()))?;
