@@ -1,4 +1,4 @@
-//! `cargo bench --bench train [-- REPEATS]`: one training update of the
+//! `cargo bench --bench train [-- REPEATS] [PRESET ...]`: one training update of the
 //! denoiser at batch 16, timed as forward (to the loss), backward and the
 //! optimiser (clipping + AdamW), median of REPEATS after one warm-up, for
 //! the `paper` and `tiny` presets on random data of the real shapes; side
@@ -102,10 +102,21 @@ fn peer(preset: &str, repeats: usize, threads: usize) -> Result<serde_json::Valu
 }
 
 fn main() {
-    let repeats: usize = std::env::args()
+    let args: Vec<String> = std::env::args()
         .skip(1)
-        .find(|a| !a.starts_with('-'))
-        .map_or(3, |a| a.parse().expect("REPEATS is a count"));
+        .filter(|a| !a.starts_with('-'))
+        .collect();
+    let repeats: usize = args.iter().find_map(|a| a.parse().ok()).unwrap_or(3);
+    let mut presets: Vec<&str> = args
+        .iter()
+        .filter(|a| a.parse::<usize>().is_err())
+        .map(|a| a.as_str())
+        .collect();
+    if presets.is_empty() {
+        presets = vec!["tiny", "paper"];
+    }
+    // As `gestadapt train` does.
+    gestadapt::train::keep_freed_memory();
     let threads = candle_core::utils::get_num_threads();
     println!(
         "train bench: one update at batch {BATCH}, median of {repeats} after a warm-up, {threads} threads, gestadapt {}",
@@ -125,7 +136,7 @@ fn main() {
         "torch s",
         "ratio"
     );
-    for preset in ["tiny", "paper"] {
+    for preset in presets {
         let config = Config::preset(preset).unwrap();
         let ([f, b, o], count) = ours(&config, repeats);
         let step = f + b + o;

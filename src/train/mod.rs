@@ -333,9 +333,28 @@ pub fn draw(rng: &mut Rng, schedule: &Schedule, batch: &Batch) -> (Vec<usize>, V
     (steps, noise)
 }
 
+/// Keeps freed memory in the process instead of handing it back to the
+/// kernel after every tensor. glibc serves allocations above 128 kB with a
+/// fresh `mmap` and unmaps them on free, so each of the thousands of
+/// tensors an update allocates costs page faults and zeroing (about 10 %
+/// of a `paper` update in perf); with the thresholds raised, an update is
+/// 12 % faster (1.81–1.86 s against 2.02–2.14 s, `benches/train.rs`).
+/// PyTorch gets the same from its caching allocator. Other platforms'
+/// allocators are left as they are.
+pub fn keep_freed_memory() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: mallopt only changes the allocator's tuning parameters.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 1 << 30);
+        libc::mallopt(libc::M_TRIM_THRESHOLD, i32::MAX);
+        libc::mallopt(libc::M_TOP_PAD, 256 << 20);
+    }
+}
+
 /// Trains until the configured number of updates (or `stop_after`).
 pub fn train(options: &TrainOptions, on: &mut dyn FnMut(Event)) -> Result<Outcome, TrainError> {
     debug_assert_eq!(HISTORY + TARGET, STORED);
+    keep_freed_memory();
     let began = Instant::now();
     let mut run = start(options)?;
     let steps = run.meta.config.train.steps;
