@@ -323,58 +323,53 @@ fn a_checkpoint_round_trips_and_a_single_corpus_expert_records_its_corpus() {
     );
 }
 
+/// Runs `gestadapt train ARGS` and checks its exit code and that stderr
+/// says `message`.
+fn refused(args: &[&str], code: i32, message: &str) {
+    let o = gestadapt(&[&["train"], args].concat());
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(code), "{args:?}: {stderr}");
+    assert!(stderr.contains(message), "{args:?}: {stderr}");
+}
+
 #[test]
 fn bad_train_input_gets_a_clear_error_and_exit_code() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("run");
-    let missing = gestadapt(&[
-        "train",
-        "--shards",
-        s(dir.path()),
-        "--preset",
-        "tiny",
-        "--out",
-        s(&out),
-    ]);
-    assert_eq!(missing.status.code(), Some(1));
-    assert!(String::from_utf8_lossy(&missing.stderr).contains("not a build directory"));
-
-    let no_run = gestadapt(&[
-        "train",
-        "--shards",
-        s(fixture()),
-        "--resume",
-        "--out",
-        s(&out),
-    ]);
-    assert_eq!(no_run.status.code(), Some(1));
-    assert!(String::from_utf8_lossy(&no_run.stderr).contains("checkpoint.safetensors"));
-
+    let other = dir.path().join("x");
+    let (build, run) = (s(fixture()), s(&out));
+    let tiny = ["--preset", "tiny"];
+    refused(
+        &[&["--shards", s(dir.path()), "--out", run], &tiny[..]].concat(),
+        1,
+        "not a build directory",
+    );
+    refused(
+        &["--shards", build, "--resume", "--out", run],
+        1,
+        "checkpoint.safetensors",
+    );
     tiny_run(&out, "1", &[]);
-    let again = gestadapt(&[
-        "train",
-        "--shards",
-        s(fixture()),
-        "--preset",
-        "tiny",
-        "--out",
-        s(&out),
-    ]);
-    assert_eq!(again.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&again.stderr).contains("--resume"));
-    let unknown = gestadapt(&[
-        "train",
-        "--shards",
-        s(fixture()),
-        "--preset",
-        "tiny",
-        "--corpus",
-        "nope",
-        "--out",
-        s(&dir.path().join("x")),
-    ]);
-    assert_eq!(unknown.status.code(), Some(2));
-    let preset = gestadapt(&["train", "--preset", "huge", "--print-config"]);
-    assert_eq!(preset.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&preset.stderr).contains("no preset `huge`"));
+    refused(
+        &[&["--shards", build, "--out", run], &tiny[..]].concat(),
+        2,
+        "--resume",
+    );
+    let batch3 = ["--shards", build, "--batch", "3", "--resume", "--out", run];
+    refused(
+        &[&batch3[..], &tiny[..]].concat(),
+        2,
+        "differs from the one the run",
+    );
+    let nope = ["--shards", build, "--corpus", "nope", "--out", s(&other)];
+    refused(
+        &[&nope[..], &tiny[..]].concat(),
+        2,
+        "no train windows of corpus nope",
+    );
+    refused(
+        &["--preset", "huge", "--print-config"],
+        2,
+        "no preset `huge`",
+    );
 }

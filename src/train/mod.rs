@@ -154,64 +154,80 @@ struct Run {
 }
 
 fn start(options: &TrainOptions) -> Result<Run, TrainError> {
-    let device = crate::model::device();
-    let checkpoint_path = options.out.join(checkpoint::FILE);
     let sums = shard_sums(&options.shards)?;
     if options.resume {
-        let loaded = checkpoint::load(&options.out)?;
-        let mut meta = loaded.meta.clone();
-        if !options.corpora.is_empty() && options.corpora != meta.corpora {
+        resume(options, sums)
+    } else {
+        fresh(options, sums)
+    }
+}
+
+/// The run in `options.out`, from its checkpoint, after checking that the
+/// command line and the shards still fit it.
+fn resume(options: &TrainOptions, sums: Vec<String>) -> Result<Run, TrainError> {
+    let loaded = checkpoint::load(&options.out)?;
+    let mut meta = loaded.meta.clone();
+    if !options.corpora.is_empty() && options.corpora != meta.corpora {
+        return Err(TrainError::Usage(format!(
+            "--corpus {} differs from the checkpoint's run ({})",
+            options.corpora.join(" "),
+            if meta.corpora.is_empty() {
+                "all corpora".to_string()
+            } else {
+                meta.corpora.join(" ")
+            }
+        )));
+    }
+    if meta.shards != sums {
+        return Err(TrainError::Usage(format!(
+            "{}: the train shards differ from those the checkpoint in {} was trained on",
+            options.shards.display(),
+            options.out.display()
+        )));
+    }
+    if let Some(given) = &options.config {
+        let mut given = given.clone();
+        given.train.steps = meta.config.train.steps;
+        if given != meta.config {
             return Err(TrainError::Usage(format!(
-                "--corpus {} differs from the checkpoint's run ({})",
-                options.corpora.join(" "),
-                if meta.corpora.is_empty() {
-                    "all corpora".to_string()
-                } else {
-                    meta.corpora.join(" ")
-                }
-            )));
-        }
-        if meta.shards != sums {
-            return Err(TrainError::Usage(format!(
-                "{}: the train shards differ from those the checkpoint in {} was trained on",
-                options.shards.display(),
-                options.out.display()
-            )));
-        }
-        if let Some(given) = &options.config {
-            let mut given = given.clone();
-            given.train.steps = meta.config.train.steps;
-            if given != meta.config {
-                return Err(TrainError::Usage(format!(
                     "the configuration given differs from the one the run in {} was started with; drop it (--resume keeps the checkpoint's, only --steps may change) or choose another --out",
                     options.out.display()
                 )));
-            }
         }
-        if let Some(steps) = options.steps {
-            meta.config.train.steps = steps;
-        }
-        let (params, model) = loaded.model(DType::F32, &device)?;
-        let optimiser = loaded.optimiser(&params)?;
-        let train = &meta.config.train;
-        let mut reader = Reader::open(
-            &options.shards,
-            &meta.corpora,
-            train.shuffle_buffer,
-            train.seed,
-        )?;
-        reader.restore(&meta.reader)?;
-        truncate_log(&options.out.join("loss.jsonl"), meta.step)?;
-        return Ok(Run {
-            meta,
-            params,
-            model,
-            optimiser,
-            normaliser: loaded.normaliser,
-            reader,
-        });
     }
-    if checkpoint_path.exists() {
+    if let Some(steps) = options.steps {
+        meta.config.train.steps = steps;
+    }
+    let (params, model) = loaded.model(DType::F32, &crate::model::device())?;
+    let optimiser = loaded.optimiser(&params)?;
+    let train = &meta.config.train;
+    let mut reader = Reader::open(
+        &options.shards,
+        &meta.corpora,
+        train.shuffle_buffer,
+        train.seed,
+    )?;
+    reader.restore(&meta.reader)?;
+    truncate_log(&options.out.join("loss.jsonl"), meta.step)?;
+    write_config(&options.out, &meta.config)?;
+    Ok(Run {
+        meta,
+        params,
+        model,
+        optimiser,
+        normaliser: loaded.normaliser,
+        reader,
+    })
+}
+
+fn write_config(dir: &Path, config: &Config) -> Result<(), TrainError> {
+    let path = dir.join("config.toml");
+    crate::atomic::write(&path, config.to_toml().as_bytes()).map_err(io(&path))
+}
+
+/// A new run in `options.out`, which must not hold one.
+fn fresh(options: &TrainOptions, sums: Vec<String>) -> Result<Run, TrainError> {
+    if options.out.join(checkpoint::FILE).exists() {
         return Err(TrainError::Usage(format!(
             "{} holds a run already; pass --resume to continue it, or another --out",
             options.out.display()
@@ -236,12 +252,11 @@ fn start(options: &TrainOptions) -> Result<Run, TrainError> {
     )?;
     let normaliser = measure_normaliser(&reader, &config)?;
     let root = Rng::new(train.seed);
-    let mut params = Params::fresh(root.fork(2), DType::F32, &device);
+    let mut params = Params::fresh(root.fork(2), DType::F32, &crate::model::device());
     let model = Denoiser::new(&mut params, &config.model)?;
     let optimiser = AdamW::new(params.vars(), train);
     std::fs::create_dir_all(&options.out).map_err(io(&options.out))?;
-    let config_path = options.out.join("config.toml");
-    crate::atomic::write(&config_path, config.to_toml().as_bytes()).map_err(io(&config_path))?;
+    write_config(&options.out, &config)?;
     let log = options.out.join("loss.jsonl");
     crate::atomic::write(&log, b"").map_err(io(&log))?;
     let meta = Meta {

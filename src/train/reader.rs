@@ -244,7 +244,8 @@ impl Reader {
     }
 
     /// The motion of about `limit` windows spread over the whole train set
-    /// (every k-th row group in file order), for the normalisation.
+    /// (every k-th window in file order), for the normalisation; only the
+    /// motion column is read.
     pub fn stats_sample(&self, limit: usize) -> Result<Vec<Vec<f32>>, ReaderError> {
         let stride = (self.windows as usize).div_ceil(limit.max(1)).max(1);
         let mut out = Vec::new();
@@ -262,10 +263,9 @@ impl Reader {
             if rows.is_empty() || next >= limit {
                 continue;
             }
-            for w in read_rows(&self.paths[unit.shard], unit.shard, unit.group, &rows)? {
-                out.push(w.motion);
-                next += 1;
-            }
+            let motion = read_motion(&self.paths[unit.shard], unit.group, &rows)?;
+            next += motion.len();
+            out.extend(motion);
         }
         Ok(out)
     }
@@ -367,6 +367,40 @@ fn list_values<'a, A: Array + 'static>(
     list.values().as_any().downcast_ref::<A>().ok_or_else(wrong)
 }
 
+/// Calls `take(batch, i, row)` for each of `rows` (ascending) of row group
+/// `group` of `path`, `i` being the row's index in `batch`, reading only
+/// `columns`.
+fn for_rows(
+    path: &Path,
+    group: usize,
+    columns: &[&str],
+    rows: &[u32],
+    mut take: impl FnMut(&RecordBatch, usize, u32) -> Result<(), ReaderError>,
+) -> Result<(), ReaderError> {
+    let mut base = 0usize;
+    let mut wanted = rows.iter().peekable();
+    for batch in read_group(path, Some(group), columns)? {
+        let n = batch.num_rows();
+        while let Some(&&row) = wanted.peek() {
+            if row as usize >= base + n {
+                break;
+            }
+            take(&batch, row as usize - base, row)?;
+            wanted.next();
+        }
+        base += n;
+    }
+    if wanted.next().is_some() {
+        return Err(invalid(
+            path,
+            &format!("row group {group} has fewer rows than its metadata says"),
+        ));
+    }
+    Ok(())
+}
+
+const MOTION: usize = STORED * FEATURE_DIM;
+
 /// The windows at `rows` of row group `group` of `path` (shard `shard`).
 fn read_rows(
     path: &Path,
@@ -375,41 +409,34 @@ fn read_rows(
     rows: &[u32],
 ) -> Result<Vec<Window>, ReaderError> {
     let mut out = Vec::with_capacity(rows.len());
-    let mut base = 0usize;
-    let mut wanted = rows.iter().peekable();
-    for batch in read_group(path, Some(group), &COLUMNS)? {
-        let motion = list_values::<Float32Array>(path, &batch, "motion", STORED * FEATURE_DIM)?;
-        let audio = list_values::<Int16Array>(path, &batch, "audio", AUDIO_SAMPLES)?;
-        let envelope = list_values::<Float32Array>(path, &batch, "envelope", 6)?;
-        let n = batch.num_rows();
-        while let Some(&&row) = wanted.peek() {
-            let r = row as usize;
-            if r >= base + n {
-                break;
-            }
-            let i = r - base;
-            let m = STORED * FEATURE_DIM;
-            let mut env = [0f32; 6];
-            env.copy_from_slice(&envelope.values()[6 * i..6 * i + 6]);
-            out.push(Window {
-                id: RowId {
-                    shard: shard as u32,
-                    group: group as u32,
-                    row,
-                },
-                motion: motion.values()[m * i..m * (i + 1)].to_vec(),
-                audio: audio.values()[AUDIO_SAMPLES * i..AUDIO_SAMPLES * (i + 1)].to_vec(),
-                envelope: env,
-            });
-            wanted.next();
-        }
-        base += n;
-    }
-    if out.len() != rows.len() {
-        return Err(invalid(
-            path,
-            &format!("row group {group} has fewer rows than its metadata says"),
-        ));
-    }
+    for_rows(path, group, &COLUMNS, rows, |batch, i, row| {
+        let motion = list_values::<Float32Array>(path, batch, "motion", MOTION)?;
+        let audio = list_values::<Int16Array>(path, batch, "audio", AUDIO_SAMPLES)?;
+        let envelope = list_values::<Float32Array>(path, batch, "envelope", 6)?;
+        let mut env = [0f32; 6];
+        env.copy_from_slice(&envelope.values()[6 * i..6 * i + 6]);
+        out.push(Window {
+            id: RowId {
+                shard: shard as u32,
+                group: group as u32,
+                row,
+            },
+            motion: motion.values()[MOTION * i..MOTION * (i + 1)].to_vec(),
+            audio: audio.values()[AUDIO_SAMPLES * i..AUDIO_SAMPLES * (i + 1)].to_vec(),
+            envelope: env,
+        });
+        Ok(())
+    })?;
+    Ok(out)
+}
+
+/// Only the motion of `rows` of a row group (the audio is never decoded).
+fn read_motion(path: &Path, group: usize, rows: &[u32]) -> Result<Vec<Vec<f32>>, ReaderError> {
+    let mut out = Vec::with_capacity(rows.len());
+    for_rows(path, group, &["motion"], rows, |batch, i, _| {
+        let motion = list_values::<Float32Array>(path, batch, "motion", MOTION)?;
+        out.push(motion.values()[MOTION * i..MOTION * (i + 1)].to_vec());
+        Ok(())
+    })?;
     Ok(out)
 }
