@@ -205,17 +205,8 @@ fn a_run_stopped_or_killed_and_resumed_ends_bit_identical_to_an_uninterrupted_on
     // Stopped at update 5 (with a checkpoint), then resumed.
     let stopped = dir.path().join("stopped");
     assert_eq!(tiny_run(&stopped, "12", &["--stop-after", "5"])["step"], 5);
-    let resume = [
-        "-q",
-        "train",
-        "--shards",
-        s(fixture()),
-        "--resume",
-        "--json",
-        "--out",
-        s(&stopped),
-    ];
-    assert_eq!(json(&gestadapt(&resume))["step"], 12);
+    // The same command line with --resume added continues it.
+    assert_eq!(tiny_run(&stopped, "12", &["--resume"])["step"], 12);
     assert!(
         std::fs::read(stopped.join(checkpoint::FILE)).unwrap() == reference,
         "resumed checkpoint differs"
@@ -252,6 +243,7 @@ fn a_run_stopped_or_killed_and_resumed_ends_bit_identical_to_an_uninterrupted_on
     let at = checkpoint::load(&killed).unwrap().meta.step;
     eprintln!("killed with its checkpoint at update {at}");
     assert!(at < 12, "the run finished before it could be killed");
+    // --resume alone keeps the checkpoint's configuration.
     let resume = [
         "-q",
         "train",

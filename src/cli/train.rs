@@ -68,6 +68,8 @@ pub struct TrainArgs {
 }
 
 impl TrainArgs {
+    /// Whether the command line sets any of the configuration (--steps
+    /// aside, which a resumed run may change).
     fn changes_config(&self) -> bool {
         self.config.is_some()
             || self.preset != "paper"
