@@ -17,7 +17,7 @@ use gestadapt::model::config::Config;
 use gestadapt::model::diffusion;
 use gestadapt::model::network::{Denoiser, Inputs};
 use gestadapt::model::params::Params;
-use gestadapt::model::rng::Rng;
+use gestadapt::rng::Rng;
 use gestadapt::train::optimizer::AdamW;
 
 const BATCH: usize = 16;

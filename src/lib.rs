@@ -28,6 +28,7 @@ pub mod pickle;
 pub mod plot;
 pub mod resample;
 pub mod retarget;
+pub mod rng;
 pub mod scan;
 pub mod skeleton;
 pub mod smplx;

@@ -13,7 +13,7 @@ use gestadapt::model::data::Batch;
 use gestadapt::model::diffusion::Schedule;
 use gestadapt::model::network::Denoiser;
 use gestadapt::model::params::Params;
-use gestadapt::model::rng::Rng;
+use gestadapt::rng::Rng;
 use gestadapt::train::optimizer::AdamW;
 use gestadapt::train::reader::Reader;
 use gestadapt::train::{batch_loss, checkpoint, draw, measure_normaliser};

@@ -307,7 +307,7 @@ impl WorkspaceTokens {
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
-    use crate::model::rng::Rng;
+    use crate::rng::Rng;
     use candle_core::{DType, Device, Var};
 
     pub(crate) fn f64_params(seed: u64) -> Params {

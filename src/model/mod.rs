@@ -1,8 +1,7 @@
 //! The workspace-conditioned diffusion model (paper §IV-B) in candle: its
 //! configuration and presets, the layers with CPU-correct gradients, the
-//! denoiser, the DDPM schedule and loss, the model's view of the data, the
-//! parameter store and the seeded generator that training and sampling
-//! share.
+//! denoiser, the DDPM schedule and loss, the model's view of the data and
+//! the parameter store. The seeded generator is [`crate::rng`].
 
 pub mod config;
 pub mod data;
@@ -10,7 +9,6 @@ pub mod diffusion;
 pub mod layers;
 pub mod network;
 pub mod params;
-pub mod rng;
 
 pub use config::Config;
 

@@ -189,7 +189,7 @@ mod tests {
     use crate::build::window::AUDIO_SAMPLES;
     use crate::model::config::{Config, Representation};
     use crate::model::layers::tests::random;
-    use crate::model::rng::Rng;
+    use crate::rng::Rng;
 
     fn denoise(model: &Denoiser, workspace: &[f64; 6], seed: u64) -> Vec<f32> {
         let f = model.config().representation.dim();

@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 
 use candle_core::{DType, Device, Tensor, Var};
 
-use super::rng::Rng;
+use crate::rng::Rng;
 
 /// A checkpoint or parameter that cannot be made, read or written.
 #[derive(Debug, thiserror::Error)]

@@ -11,37 +11,7 @@
 
 use std::f64::consts::PI;
 
-/// SplitMix64: a tiny deterministic generator (no time, no threads).
-#[derive(Clone, Debug)]
-pub struct Rng(u64);
-
-impl Rng {
-    pub fn new(seed: u64) -> Rng {
-        Rng(seed ^ 0x9E37_79B9_7F4A_7C15)
-    }
-
-    pub fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-
-    /// Uniform in [0, 1).
-    pub fn unit(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
-    }
-
-    /// Uniform in [lo, hi).
-    pub fn range(&mut self, lo: f64, hi: f64) -> f64 {
-        lo + (hi - lo) * self.unit()
-    }
-
-    pub fn chance(&mut self, p: f64) -> bool {
-        self.unit() < p
-    }
-}
+use crate::rng::SplitMix64;
 
 /// One syllable of a voiced segment, in seconds from the start of the take.
 #[derive(Clone, Debug, PartialEq)]
@@ -73,7 +43,7 @@ impl SpeechPlan {
     /// A plan of `duration_s` seconds: segments of 1–4 s at about 4.5
     /// syllables per second, pauses of 0.2–0.9 s, and now and then a silent
     /// stretch of 2.5–4.5 s (at least one, unless the take is too short). The take starts and ends with a short silence.
-    pub fn new(duration_s: f64, rng: &mut Rng) -> SpeechPlan {
+    pub fn new(duration_s: f64, rng: &mut SplitMix64) -> SpeechPlan {
         let f0_base = rng.range(105.0, 210.0);
         let mut segments = Vec::new();
         let mut t = rng.range(0.3, 0.8);
@@ -255,7 +225,7 @@ impl Gesture {
 }
 
 /// Which hands a gesture uses: both most of the time, else one.
-fn hands(rng: &mut Rng) -> (bool, bool) {
+fn hands(rng: &mut SplitMix64) -> (bool, bool) {
     let u = rng.unit();
     if u < 0.5 {
         (true, true)
@@ -290,7 +260,7 @@ impl GestureTrack {
     /// stressed syllables (35%), or nothing (20%; never for the first
     /// segment, so every take with speech moves). Pauses and silent
     /// stretches get no gestures beyond a retraction running into them.
-    pub fn new(plan: &SpeechPlan, rng: &mut Rng) -> GestureTrack {
+    pub fn new(plan: &SpeechPlan, rng: &mut SplitMix64) -> GestureTrack {
         let mut gestures = Vec::new();
         for (k, segment) in plan.segments.iter().enumerate() {
             let u = rng.unit();
@@ -473,7 +443,7 @@ impl GestureTrack {
 /// low-passed noise, under a raised-cosine envelope scaled by stress; exact
 /// zeros outside syllables. Samples in [-1, 1] (peak about 0.5);
 /// `round(duration_s · rate_hz)` of them.
-pub fn speech_audio(plan: &SpeechPlan, rate_hz: u32, rng: &mut Rng) -> Vec<f32> {
+pub fn speech_audio(plan: &SpeechPlan, rate_hz: u32, rng: &mut SplitMix64) -> Vec<f32> {
     let n = (plan.duration_s * rate_hz as f64).round() as usize;
     let mut out = vec![0f32; n];
     let dt = 1.0 / rate_hz as f64;
@@ -507,9 +477,9 @@ mod tests {
 
     #[test]
     fn plans_have_speech_and_pauses_and_are_deterministic() {
-        let a = SpeechPlan::new(30.0, &mut Rng::new(7));
-        let b = SpeechPlan::new(30.0, &mut Rng::new(7));
-        let c = SpeechPlan::new(30.0, &mut Rng::new(8));
+        let a = SpeechPlan::new(30.0, &mut SplitMix64::new(7));
+        let b = SpeechPlan::new(30.0, &mut SplitMix64::new(7));
+        let c = SpeechPlan::new(30.0, &mut SplitMix64::new(8));
         assert_eq!(a, b);
         assert_ne!(a, c);
         let share = a.voiced_share();
@@ -524,7 +494,7 @@ mod tests {
 
     #[test]
     fn gestures_start_and_end_at_rest_and_mirror_swaps_arms() {
-        let mut rng = Rng::new(3);
+        let mut rng = SplitMix64::new(3);
         let plan = SpeechPlan::new(20.0, &mut rng);
         let track = GestureTrack::new(&plan, &mut rng);
         assert!(!track.stationary().is_empty());
@@ -540,7 +510,7 @@ mod tests {
 
     #[test]
     fn audio_is_silent_in_pauses_and_bounded() {
-        let mut rng = Rng::new(5);
+        let mut rng = SplitMix64::new(5);
         let plan = SpeechPlan::new(10.0, &mut rng);
         let audio = speech_audio(&plan, 16_000, &mut rng);
         assert_eq!(audio.len(), 160_000);

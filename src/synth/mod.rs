@@ -37,8 +37,9 @@ pub use smplx::synthesise_smplx_corpora;
 use std::path::{Path, PathBuf};
 
 use crate::audio::{self, AudioError, SampleFormat};
+use crate::rng::SplitMix64;
 use bvh::{BvhCorpus, Skeleton};
-use gesture::{GestureTrack, Pose, Rng, SpeechPlan};
+use gesture::{GestureTrack, Pose, SpeechPlan};
 
 /// What to synthesise.
 #[derive(Clone, Debug, PartialEq)]
@@ -145,7 +146,7 @@ fn synthesise_take(
 ) -> (Vec<Pose>, Vec<f32>) {
     let fps = corpus.fps();
     let frames = (duration_s * fps).round() as usize;
-    let mut rng = Rng::new(seed);
+    let mut rng = SplitMix64::new(seed);
     let plan = SpeechPlan::new(frames as f64 / fps, &mut rng);
     let track = GestureTrack::new(&plan, &mut rng);
     let poses = (0..frames).map(|i| track.pose(i as f64 / fps)).collect();
@@ -204,7 +205,7 @@ pub fn synthesise_bvh_corpora(out: &Path, config: &SynthConfig) -> Result<SynthR
     }
     // Five takes share the duration; each gets its own seed.
     let take_s = config.minutes * 60.0 / 5.0;
-    let seed = |k: u64| Rng::new(config.seed.wrapping_mul(0x100_0000_01B3) ^ k).next_u64();
+    let seed = |k: u64| SplitMix64::new(config.seed.wrapping_mul(0x100_0000_01B3) ^ k).next_u64();
 
     let beat_root = out.join("beat");
     let beat_dir = beat_root.join("beat_english_v0.2.1");

@@ -37,12 +37,13 @@ use std::path::Path;
 
 use nalgebra::{Matrix3, Rotation3, Vector3};
 
-use super::gesture::{self, GestureTrack, Pose, Rng, Side, SpeechPlan};
+use super::gesture::{self, GestureTrack, Pose, Side, SpeechPlan};
 use super::{create_dir, interleave, SynthConfig, SynthCorpus, SynthError, SynthTake};
 use crate::array::{Array, ArrayData};
 use crate::audio::{self, SampleFormat};
 use crate::npz::{write_npz, Compression};
 use crate::pickle::{self, Value};
+use crate::rng::SplitMix64;
 use crate::smplx::{
     rodrigues, FullPose, SmplxJoints, SmplxModel, HAND_POSE_DIM, HAND_START, HEAD, JOINT_COUNT,
     LEFT_ELBOW, LEFT_SHOULDER, LEFT_WRIST, NECK, RIGHT_ELBOW, RIGHT_SHOULDER, RIGHT_WRIST,
@@ -169,7 +170,7 @@ fn f64_array(shape: Vec<usize>, values: Vec<f64>) -> Array {
 /// A clip's poses at `fps`, its speech audio at `rate_hz` and its plan.
 fn clip(duration_s: f64, fps: f64, rate_hz: u32, seed: u64) -> (Vec<Pose>, Vec<f32>, f64) {
     let frames = (duration_s * fps).round() as usize;
-    let mut rng = Rng::new(seed);
+    let mut rng = SplitMix64::new(seed);
     let plan = SpeechPlan::new(frames as f64 / fps, &mut rng);
     let track = GestureTrack::new(&plan, &mut rng);
     let poses = (0..frames).map(|i| track.pose(i as f64 / fps)).collect();
@@ -187,7 +188,7 @@ fn sway(t: f64, phase: f64) -> [f64; 3] {
 }
 
 /// Deterministic 300 betas: the first 10 near ±1, the rest small.
-fn betas(rng: &mut Rng, count: usize) -> Vec<f64> {
+fn betas(rng: &mut SplitMix64, count: usize) -> Vec<f64> {
     (0..count)
         .map(|k| {
             let scale = if k < 10 { 0.8 } else { 0.05 };
@@ -196,7 +197,7 @@ fn betas(rng: &mut Rng, count: usize) -> Vec<f64> {
         .collect()
 }
 
-fn hex32(rng: &mut Rng) -> String {
+fn hex32(rng: &mut SplitMix64) -> String {
     format!("{:016x}{:016x}", rng.next_u64(), rng.next_u64())
 }
 
@@ -398,7 +399,7 @@ fn write_ted(
     let (n, clip_s) = clips(budget_s, 10.0);
     let n = n.max(2);
     let clip_s = clip_s.min(budget_s / 2.0).max(4.0);
-    let mut names = Rng::new(seed(500));
+    let mut names = SplitMix64::new(seed(500));
     let mut takes = Vec::new();
     let mut index = String::from(
         "split,vid,clip_index,path,frames,framerate,start_time,end_time,audio_samples\n",
@@ -409,7 +410,7 @@ fn write_ted(
         let vid: String = (0..11)
             .map(|_| ALPHABET[(names.next_u64() % 64) as usize] as char)
             .collect();
-        let mut shape_rng = Rng::new(seed(510 + k as u64));
+        let mut shape_rng = SplitMix64::new(seed(510 + k as u64));
         let rest = model.rest_joints(&betas(&mut shape_rng, 10));
         let t = poses.len();
         // The gap: frames [t/2, t/2 + 8) undetected, in the second clip.
@@ -493,10 +494,11 @@ pub fn synthesise_smplx_corpora(
         return Err(SynthError::Minutes(config.minutes));
     }
     let budget_s = config.minutes * 60.0 / 4.0;
-    let seed =
-        |k: u64| Rng::new(config.seed.wrapping_mul(0x100_0000_01B3) ^ (0x5A17 + k)).next_u64();
+    let seed = |k: u64| {
+        SplitMix64::new(config.seed.wrapping_mul(0x100_0000_01B3) ^ (0x5A17 + k)).next_u64()
+    };
     let basis = HandBasis::synthetic();
-    let mut names = Rng::new(seed(999));
+    let mut names = SplitMix64::new(seed(999));
 
     // SHOW: one speaker, one video, clips of up to 8 s.
     let show_root = out.join("show");
@@ -507,7 +509,7 @@ pub fn synthesise_smplx_corpora(
     );
     let (n, clip_s) = clips(budget_s, 8.0);
     let mut show = Vec::new();
-    let mut show_betas = Rng::new(seed(100));
+    let mut show_betas = SplitMix64::new(seed(100));
     let betas_show = betas(&mut show_betas, 300);
     let mut start_s = 12.0;
     for k in 0..n {
@@ -555,7 +557,7 @@ pub fn synthesise_smplx_corpora(
     let md5 = hex32(&mut names);
     let (n, clip_s) = clips(budget_s, 10.0);
     let mut streamer = Vec::new();
-    let mut streamer_betas = Rng::new(seed(200));
+    let mut streamer_betas = SplitMix64::new(seed(200));
     let betas_streamer = betas(&mut streamer_betas, 10);
     for k in 0..n {
         let fps = 25.0;
@@ -615,7 +617,7 @@ pub fn synthesise_smplx_corpora(
         let s = sway(i as f64 / fps, 0.3);
         trans.extend([s[0], 0.0 + s[1], s[2]]);
     }
-    let mut beat2_betas = Rng::new(seed(300));
+    let mut beat2_betas = SplitMix64::new(seed(300));
     let poses_a = f64_array(vec![t, 165], pose_values);
     let trans_a = f64_array(vec![t, 3], trans);
     let betas_a = f64_array(vec![300], betas(&mut beat2_betas, 300));

@@ -16,7 +16,7 @@ use crate::model::config::Config;
 use crate::model::data::Normaliser;
 use crate::model::network::Denoiser;
 use crate::model::params::{self, Params, ParamsError};
-use crate::model::rng::Rng;
+use crate::rng::Rng;
 
 /// The checkpoint's file name inside a run directory.
 pub const FILE: &str = "checkpoint.safetensors";

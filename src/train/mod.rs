@@ -27,7 +27,7 @@ use crate::model::data::{to_representation, Batch, Moments, Normaliser};
 use crate::model::diffusion::{self, Schedule};
 use crate::model::network::{Denoiser, Inputs};
 use crate::model::params::Params;
-use crate::model::rng::Rng;
+use crate::rng::Rng;
 use checkpoint::{CheckpointError, Meta, State};
 use optimizer::{learning_rate, AdamW};
 use reader::{Reader, ReaderError};

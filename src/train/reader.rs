@@ -16,8 +16,8 @@ use serde::{Deserialize, Serialize};
 use crate::build::window::{AUDIO_SAMPLES, STORED};
 use crate::build::BuildJson;
 use crate::features::FEATURE_DIM;
-use crate::model::rng::Rng;
 use crate::parquet_file::ParquetFileError;
+use crate::rng::Rng;
 
 /// Why the training windows cannot be read.
 #[derive(Debug, thiserror::Error)]

@@ -1,12 +1,54 @@
-//! The seeded random numbers of training and sampling: xoshiro256++ with a
-//! SplitMix64 seed expansion, uniform and normal draws, and a state that a
-//! checkpoint stores as four integers.
+//! The crate's seeded generators, pure functions of a seed (no time, no
+//! threads): SplitMix64, which drives the synthesiser and expands seeds,
+//! and xoshiro256++ ([`Rng`]) for training and sampling, with uniform and
+//! normal draws and a state that a checkpoint stores as four integers.
 //!
-//! Ours rather than candle's: candle's CPU generator cannot be seeded
-//! (`Device::Cpu.set_seed` fails) and its state cannot be saved, and a
-//! resumed run must draw the same numbers as an uninterrupted one.
+//! Ours rather than candle's for the model: candle's CPU generator cannot
+//! be seeded (`Device::Cpu.set_seed` fails) and its state cannot be saved,
+//! and a resumed run must draw the same numbers as an uninterrupted one.
 
 use serde::{Deserialize, Serialize};
+
+/// SplitMix64 (Steele, Lea and Flood): one word of state.
+#[derive(Clone, Debug)]
+pub struct SplitMix64(u64);
+
+impl SplitMix64 {
+    /// The synthesiser's seeding: the state starts at `seed` XOR the
+    /// golden-ratio increment.
+    pub fn new(seed: u64) -> SplitMix64 {
+        SplitMix64(seed ^ GOLDEN)
+    }
+
+    /// The generator whose state is `state` as given.
+    pub fn from_state(state: u64) -> SplitMix64 {
+        SplitMix64(state)
+    }
+
+    pub fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(GOLDEN);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+
+    /// Uniform in [0, 1).
+    pub fn unit(&mut self) -> f64 {
+        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    /// Uniform in [lo, hi).
+    pub fn range(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * self.unit()
+    }
+
+    pub fn chance(&mut self, p: f64) -> bool {
+        self.unit() < p
+    }
+}
+
+const GOLDEN: u64 = 0x9E37_79B9_7F4A_7C15;
 
 /// xoshiro256++ (Blackman and Vigna); the whole state is the four words.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -18,16 +60,9 @@ impl Rng {
     /// A generator whose state is `seed` expanded by SplitMix64, so nearby
     /// seeds give unrelated streams.
     pub fn new(seed: u64) -> Rng {
-        let mut x = seed;
-        let mut next = || {
-            x = x.wrapping_add(0x9e37_79b9_7f4a_7c15);
-            let mut z = x;
-            z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-            z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-            z ^ (z >> 31)
-        };
+        let mut expand = SplitMix64::from_state(seed);
         Rng {
-            s: [next(), next(), next(), next()],
+            s: std::array::from_fn(|_| expand.next_u64()),
         }
     }
 
