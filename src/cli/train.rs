@@ -145,6 +145,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
 
 /// Trains with a progress bar on stderr (hidden when it is not a terminal).
 pub fn run_training(options: &TrainOptions) -> anyhow::Result<gestadapt::train::Outcome> {
+    gestadapt::train::keep_freed_memory();
     let bar = indicatif::ProgressBar::new(0).with_style(
         indicatif::ProgressStyle::with_template(
             "{bar:30} {pos}/{len} updates, {msg}, {elapsed} (ETA {eta})",

@@ -355,7 +355,8 @@ pub fn draw(rng: &mut Rng, schedule: &Schedule, batch: &Batch) -> (Vec<usize>, V
 /// of a `paper` update in perf); with the thresholds raised, an update is
 /// 12 % faster (1.81–1.86 s against 2.02–2.14 s, `benches/train.rs`).
 /// PyTorch gets the same from its caching allocator. Other platforms'
-/// allocators are left as they are.
+/// allocators are left as they are. It changes the whole process, so the
+/// binary calls it (`gestadapt train`, `demo`), not [`train`].
 pub fn keep_freed_memory() {
     #[cfg(all(target_os = "linux", target_env = "gnu"))]
     // SAFETY: mallopt only changes the allocator's tuning parameters.
@@ -369,7 +370,6 @@ pub fn keep_freed_memory() {
 /// Trains until the configured number of updates (or `stop_after`).
 pub fn train(options: &TrainOptions, on: &mut dyn FnMut(Event)) -> Result<Outcome, TrainError> {
     debug_assert_eq!(HISTORY + TARGET, STORED);
-    keep_freed_memory();
     let began = Instant::now();
     let mut run = start(options)?;
     let steps = run.meta.config.train.steps;

@@ -146,8 +146,7 @@ mod tests {
     use candle_core::Device;
 
     /// One parameter, two updates, against the AdamW equations written out
-    /// in f64 (PyTorch's `torch.optim.AdamW` with the same settings gives
-    /// the same recurrence).
+    /// in f64 (the recurrence `torch.optim.AdamW` documents).
     #[test]
     fn two_updates_follow_the_adamw_equations_with_clipping() {
         let mut config = Config::preset("tiny").unwrap().train;
