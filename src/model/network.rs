@@ -126,23 +126,51 @@ impl Denoiser {
 
     /// ε̂ for the 30 target frames: (B, 30, F).
     pub fn forward(&self, inputs: &Inputs) -> Result<Tensor> {
-        let noisy = inputs.noisy;
-        let (b, _, f) = noisy.dims3()?;
-        let (dtype, device) = (noisy.dtype(), noisy.device());
-        let zeros = |frames| Tensor::zeros((b, frames, f), dtype, device);
-        let motion_slot = Tensor::cat(&[&zeros(HISTORY)?, noisy], 1)?;
-        let history_slot = Tensor::cat(&[inputs.history, &zeros(TARGET)?], 1)?;
+        let conditioning = self.condition(inputs.history, inputs.audio, inputs.workspace)?;
+        self.denoise(&conditioning, inputs.noisy, inputs.steps)
+    }
+
+    /// What a window contributes besides its noisy frames: the history
+    /// slot and flag, the speech features and the workspace tokens. A
+    /// sampler computes it once per window and reuses it at every step.
+    pub fn condition(
+        &self,
+        history: &Tensor,
+        audio: &Tensor,
+        workspace: &Tensor,
+    ) -> Result<Conditioning> {
+        let (b, _, f) = history.dims3()?;
+        let (dtype, device) = (history.dtype(), history.device());
+        let zeros = Tensor::zeros((b, TARGET, f), dtype, device)?;
+        let history_slot = Tensor::cat(&[history, &zeros], 1)?;
         let flag: Vec<f32> = (0..STORED).map(|t| (t < HISTORY) as u8 as f32).collect();
         let flag = Tensor::from_vec(flag, (1, STORED, 1), device)?
             .to_dtype(dtype)?
             .broadcast_as((b, STORED, 1))?;
-        let speech = self.audio.forward(inputs.audio)?; // (B, 34, A)
-        let tokens = Tensor::cat(
-            &[&motion_slot, &history_slot, &flag.contiguous()?, &speech],
-            2,
-        )?;
+        let speech = self.audio.forward(audio)?; // (B, 34, A)
+        let rest = Tensor::cat(&[&history_slot, &flag.contiguous()?, &speech], 2)?;
+        let workspace = match &self.workspace {
+            Some(tokens) => Some(tokens.forward(workspace)?),
+            None => None,
+        };
+        Ok(Conditioning { rest, workspace })
+    }
 
-        let time = step_embedding(inputs.steps, self.config.time_dim, dtype, device)?;
+    /// ε̂ for noisy target frames (B, 30, F) at `steps`, given the
+    /// windows' [`Conditioning`].
+    pub fn denoise(
+        &self,
+        conditioning: &Conditioning,
+        noisy: &Tensor,
+        steps: &[usize],
+    ) -> Result<Tensor> {
+        let (b, _, f) = noisy.dims3()?;
+        let (dtype, device) = (noisy.dtype(), noisy.device());
+        let motion_slot =
+            Tensor::cat(&[&Tensor::zeros((b, HISTORY, f), dtype, device)?, noisy], 1)?;
+        let tokens = Tensor::cat(&[&motion_slot, &conditioning.rest], 2)?;
+
+        let time = step_embedding(steps, self.config.time_dim, dtype, device)?;
         let time = self
             .time_down
             .forward(&self.time_up.forward(&time)?.silu()?)?; // (B, D)
@@ -151,13 +179,8 @@ impl Denoiser {
             .forward(&tokens)?
             .broadcast_add(&self.position)?
             .broadcast_add(&time.unsqueeze(1)?)?;
-
-        let workspace = match &self.workspace {
-            Some(tokens) => Some(tokens.forward(inputs.workspace)?),
-            None => None,
-        };
         for block in &self.blocks {
-            x = block.forward(&x, workspace.as_ref())?;
+            x = block.forward(&x, conditioning.workspace.as_ref())?;
         }
         let x = self.final_norm.forward(&x.narrow(1, HISTORY, TARGET)?)?;
         let outputs = self
@@ -167,6 +190,14 @@ impl Denoiser {
             .collect::<Result<Vec<_>>>()?;
         Tensor::cat(&outputs, 2)
     }
+}
+
+/// A batch of windows' conditioning, from [`Denoiser::condition`].
+pub struct Conditioning {
+    /// (B, 34, F + 1 + A): history slot, history flag, speech features.
+    rest: Tensor,
+    /// (B, 6, D): the workspace tokens (none for `no_workspace`).
+    workspace: Option<Tensor>,
 }
 
 /// The transformer-style sinusoidal embedding of each step k: half sines,

@@ -58,11 +58,19 @@ enum Source {
 }
 
 /// Every parameter of a model, by name, in the order the model made them.
+///
+/// Trainable parameters are candle `Var`s, so every forward pass through
+/// them records the graph for `backward`. A frozen store (for sampling)
+/// hands out plain tensors instead: no graph is kept, and nothing can
+/// train them.
 pub struct Params {
     dtype: DType,
     device: Device,
     source: Source,
+    frozen: bool,
     vars: Vec<(String, Var)>,
+    /// Names and sizes of what a frozen store handed out.
+    made: Vec<(String, usize)>,
 }
 
 impl Params {
@@ -72,7 +80,18 @@ impl Params {
             dtype,
             device: device.clone(),
             source: Source::Fresh(rng),
+            frozen: false,
             vars: Vec::new(),
+            made: Vec::new(),
+        }
+    }
+
+    /// Like [`Params::fresh`], but frozen (a model only run forward, e.g.
+    /// timed untrained).
+    pub fn fresh_frozen(rng: Rng, dtype: DType, device: &Device) -> Params {
+        Params {
+            frozen: true,
+            ..Params::fresh(rng, dtype, device)
         }
     }
 
@@ -90,7 +109,22 @@ impl Params {
                 path: path.to_path_buf(),
                 tensors,
             },
+            frozen: false,
             vars: Vec::new(),
+            made: Vec::new(),
+        }
+    }
+
+    /// Like [`Params::loaded`], but frozen: the model only runs forward.
+    pub fn frozen(
+        path: &Path,
+        tensors: HashMap<String, Tensor>,
+        dtype: DType,
+        device: &Device,
+    ) -> Params {
+        Params {
+            frozen: true,
+            ..Params::loaded(path, tensors, dtype, device)
         }
     }
 
@@ -105,7 +139,7 @@ impl Params {
     /// The parameter `name` of `shape`: drawn with `init`, or the stored one.
     pub fn get(&mut self, name: &str, shape: &[usize], init: Init) -> Result<Tensor, ParamsError> {
         assert!(
-            self.vars.iter().all(|(n, _)| n != name),
+            self.names().all(|n| n != name),
             "parameter `{name}` made twice"
         );
         let tensor = match &mut self.source {
@@ -140,20 +174,31 @@ impl Params {
                 found.to_device(&self.device)?.to_dtype(self.dtype)?
             }
         };
+        if self.frozen {
+            self.made.push((name.to_string(), tensor.elem_count()));
+            return Ok(tensor);
+        }
         let var = Var::from_tensor(&tensor)?;
         let handle = var.as_tensor().clone();
         self.vars.push((name.to_string(), var));
         Ok(handle)
     }
 
-    /// The parameters in creation order.
+    /// The trainable parameters in creation order (none when frozen).
     pub fn vars(&self) -> &[(String, Var)] {
         &self.vars
     }
 
+    /// Names of every parameter made, in creation order.
+    pub fn names(&self) -> impl Iterator<Item = &str> {
+        let trainable = self.vars.iter().map(|(n, _)| n.as_str());
+        trainable.chain(self.made.iter().map(|(n, _)| n.as_str()))
+    }
+
     /// How many numbers the parameters hold.
     pub fn count(&self) -> usize {
-        self.vars.iter().map(|(_, v)| v.elem_count()).sum()
+        let trainable: usize = self.vars.iter().map(|(_, v)| v.elem_count()).sum();
+        trainable + self.made.iter().map(|(_, n)| n).sum::<usize>()
     }
 }
 

@@ -175,15 +175,25 @@ impl Loaded {
         dtype: DType,
         device: &Device,
     ) -> Result<(Params, Denoiser), CheckpointError> {
-        let mut p = Params::loaded(&self.path, self.weights.clone(), dtype, device);
+        let p = Params::loaded(&self.path, self.weights.clone(), dtype, device);
+        self.made(p)
+    }
+
+    /// The model with the checkpoint's weights, frozen: for sampling.
+    pub fn frozen_model(&self, dtype: DType, device: &Device) -> Result<Denoiser, CheckpointError> {
+        let p = Params::frozen(&self.path, self.weights.clone(), dtype, device);
+        Ok(self.made(p)?.1)
+    }
+
+    fn made(&self, mut p: Params) -> Result<(Params, Denoiser), CheckpointError> {
         let model = Denoiser::new(&mut p, &self.meta.config.model)?;
-        if p.vars().len() != self.weights.len() {
+        let made = p.names().count();
+        if made != self.weights.len() {
             return Err(CheckpointError::Invalid {
                 path: self.path.clone(),
                 message: format!(
-                    "{} weights stored, the model has {}",
+                    "{} weights stored, the model has {made}",
                     self.weights.len(),
-                    p.vars().len()
                 ),
             });
         }
