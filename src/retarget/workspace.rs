@@ -16,67 +16,14 @@ pub struct WorkspaceBox {
     pub upper_m: Vector3<f64>,
 }
 
-/// Why a box cannot be used.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum WorkspaceError {
-    #[error("workspace `{text}`: {message}")]
-    Parse { text: String, message: String },
-    #[error("workspace bound {name} is {value} (not finite)")]
-    NonFinite { name: &'static str, value: f64 },
-    #[error("workspace is empty: {lower_name} {lower} > {upper_name} {upper}")]
-    Empty {
-        lower_name: &'static str,
-        lower: f64,
-        upper_name: &'static str,
-        upper: f64,
-    },
-}
-
-const NAMES: [&str; 6] = ["lx", "ux", "ly", "uy", "lz", "uz"];
-
-/// Parses `lx,ux,ly,uy,lz,uz`.
-pub fn parse(text: &str) -> Result<[f64; 6], WorkspaceError> {
-    let parse_error = |message: String| WorkspaceError::Parse {
-        text: text.to_string(),
-        message,
-    };
-    let values: Vec<f64> = text
-        .split(',')
-        .map(|v| {
-            v.trim()
-                .parse::<f64>()
-                .map_err(|_| parse_error(format!("`{}` is not a number", v.trim())))
-        })
-        .collect::<Result<_, _>>()?;
-    values.try_into().map_err(|v: Vec<f64>| {
-        parse_error(format!(
-            "needs 6 values lx,ux,ly,uy,lz,uz, found {}",
-            v.len()
-        ))
-    })
-}
+pub use crate::workspace::{parse, WorkspaceError};
 
 impl WorkspaceBox {
     /// Registers a normalised box on `profile`'s robot: canonical x (left)
     /// → robot y, y (up) → z, z (forward) → x, scaled by the robot's arm
     /// length and placed at its workspace origin.
     pub fn new(normalised: [f64; 6], profile: &Profile) -> Result<WorkspaceBox, WorkspaceError> {
-        for (name, value) in NAMES.iter().zip(normalised) {
-            if !value.is_finite() {
-                return Err(WorkspaceError::NonFinite { name, value });
-            }
-        }
-        for axis in 0..3 {
-            let (lower, upper) = (normalised[2 * axis], normalised[2 * axis + 1]);
-            if lower > upper {
-                return Err(WorkspaceError::Empty {
-                    lower_name: NAMES[2 * axis],
-                    lower,
-                    upper_name: NAMES[2 * axis + 1],
-                    upper,
-                });
-            }
-        }
+        crate::workspace::check(&normalised)?;
         let metres = profile.scale * HUMAN_ARM_M;
         let [lx, ux, ly, uy, lz, uz] = normalised;
         let origin = profile.workspace_origin_m;
@@ -89,12 +36,7 @@ impl WorkspaceBox {
 
     /// Distance from `point` to the box (0 inside), metres.
     pub fn distance_m(&self, point: &Vector3<f64>) -> f64 {
-        let outside = Vector3::from_fn(|i, _| {
-            (self.lower_m[i] - point[i])
-                .max(point[i] - self.upper_m[i])
-                .max(0.0)
-        });
-        outside.norm()
+        crate::metrics::box_distance((*point).into(), self.lower_m.into(), self.upper_m.into())
     }
 }
 
