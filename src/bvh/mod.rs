@@ -10,12 +10,13 @@ mod header;
 mod motion;
 pub mod number;
 mod pose;
+pub mod unified;
 
 use std::path::PathBuf;
 
 pub use header::{Channel, Header, Joint};
 pub use motion::BvhReader;
-pub use pose::{LocalPose, PoseScratch};
+pub use pose::{euler_deg, LocalPose, PoseScratch};
 
 /// A BVH file that cannot be read.
 #[derive(Debug, thiserror::Error)]

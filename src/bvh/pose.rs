@@ -9,7 +9,7 @@
 //! rather than add: its root OFFSET and Yposition both hold the hip height,
 //! and adding them would float the subject a whole hip height up.
 
-use nalgebra::{Quaternion, UnitQuaternion, Vector3};
+use nalgebra::{Matrix3, Quaternion, UnitQuaternion, Vector3};
 
 use super::header::Header;
 
@@ -100,6 +100,25 @@ impl LocalPose {
             out.push(position);
         }
     }
+}
+
+/// Euler angles in degrees for R = R_a(α)·R_b(β)·R_c(γ), `order` = [a, b, c]
+/// (the BVH convention: rotations compose in the order written).
+pub fn euler_deg(m: &Matrix3<f64>, order: [usize; 3]) -> [f64; 3] {
+    let [i, j, k] = order;
+    // +1 for the cyclic orders XYZ, YZX, ZXY; -1 for the others.
+    let s = if (j + 3 - i) % 3 == 1 { 1.0 } else { -1.0 };
+    let beta = (s * m[(i, k)]).clamp(-1.0, 1.0).asin();
+    let (alpha, gamma) = if (s * m[(i, k)]).abs() < 1.0 - 1e-9 {
+        (
+            (-s * m[(j, k)]).atan2(m[(k, k)]),
+            (-s * m[(i, j)]).atan2(m[(i, i)]),
+        )
+    } else {
+        // Gimbal lock: put everything in α.
+        ((s * m[(k, j)]).atan2(m[(j, j)]), 0.0)
+    };
+    [alpha.to_degrees(), beta.to_degrees(), gamma.to_degrees()]
 }
 
 #[cfg(test)]

@@ -13,10 +13,11 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
-use nalgebra::{Matrix3, Rotation3, Vector3};
+use nalgebra::{Rotation3, Vector3};
 
 use super::gesture::{Pose, Side};
 use super::SynthError;
+use crate::bvh::euler_deg;
 
 /// Which native layout a skeleton follows.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -534,25 +535,6 @@ impl Skeleton {
         }
         out
     }
-}
-
-/// Euler angles in degrees for R = R_a(α)·R_b(β)·R_c(γ), `order` = [a, b, c]
-/// (the BVH convention: rotations compose in the order written).
-pub fn euler_deg(m: &Matrix3<f64>, order: [usize; 3]) -> [f64; 3] {
-    let [i, j, k] = order;
-    // +1 for the cyclic orders XYZ, YZX, ZXY; -1 for the others.
-    let s = if (j + 3 - i) % 3 == 1 { 1.0 } else { -1.0 };
-    let beta = (s * m[(i, k)]).clamp(-1.0, 1.0).asin();
-    let (alpha, gamma) = if (s * m[(i, k)]).abs() < 1.0 - 1e-9 {
-        (
-            (-s * m[(j, k)]).atan2(m[(k, k)]),
-            (-s * m[(i, j)]).atan2(m[(i, i)]),
-        )
-    } else {
-        // Gimbal lock: put everything in α.
-        ((s * m[(k, j)]).atan2(m[(j, j)]), 0.0)
-    };
-    [alpha.to_degrees(), beta.to_degrees(), gamma.to_degrees()]
 }
 
 /// Writes `text` to `path` through a temporary file beside it.
