@@ -105,6 +105,7 @@ fn beat_motion(path: &Path) -> MotionFile {
         source_file: "beat".into(),
         segment: None,
         workspace: None,
+        window_workspaces: None,
         features: features.iter().map(|f| f.map(|v| v as f32)).collect(),
     }
 }

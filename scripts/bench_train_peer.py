@@ -7,6 +7,11 @@ forward (to the loss), backward, and the optimiser (clipping + AdamW).
 Usage: bench_train_peer.py --config configs/paper.toml --batch 16
        --repeats 3 --threads 2
 Prints one JSON object: parameters, and median seconds of each phase.
+
+With --inference N (the peer of `cargo bench --bench sample`) it times
+instead N denoiser calls at batch 1 under torch.inference_mode(), as a
+PyTorch sampler makes them (the whole network every step), and prints the
+median seconds per call.
 """
 
 import argparse
@@ -109,12 +114,35 @@ class Denoiser(nn.Module):
         return torch.cat([head(x) for head in self.heads], 2)
 
 
+def inference(model, f, args, config):
+    """Median seconds per denoiser call at batch 1 over `args.inference`
+    calls, after one warm-up call, `args.repeats` times."""
+    model.eval()
+    history, audio = torch.randn(1, HISTORY, f), torch.randn(1, AUDIO) * 0.1
+    workspace = torch.randn(1, 6)
+    k = config["diffusion"]["steps"]
+    per_call = []
+    with torch.inference_mode():
+        model(torch.randn(1, TARGET, f), history, audio, workspace, torch.tensor([k]))
+        for _ in range(args.repeats):
+            x = torch.randn(1, TARGET, f)
+            t0 = time.perf_counter()
+            for i in range(args.inference):
+                step = torch.tensor([max(1, k - i * k // args.inference)])
+                x = x - 0.01 * model(x, history, audio, workspace, step)
+            per_call.append((time.perf_counter() - t0) / args.inference)
+    return {"torch": torch.__version__, "threads": args.threads,
+            "parameters": sum(p.numel() for p in model.parameters()),
+            "seconds_per_call": statistics.median(per_call)}
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--config", required=True)
     ap.add_argument("--batch", type=int, default=16)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--inference", type=int, default=0)
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     torch.manual_seed(0)
@@ -123,6 +151,9 @@ def main():
     c, t = config["model"], config["train"]
     model = Denoiser(c)
     f = 123 if c["representation"] == "factorised" else 111
+    if args.inference:
+        print(json.dumps(inference(model, f, args, config)))
+        return
     b = args.batch
     opt = torch.optim.AdamW(model.parameters(), lr=t["lr"], betas=(t["beta1"], t["beta2"]),
                             eps=t["eps"], weight_decay=t["weight_decay"])

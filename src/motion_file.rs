@@ -42,6 +42,9 @@ pub struct MotionFile {
     pub segment: Option<(usize, usize)>,
     /// Normalised torso-centred box (lx, ux, ly, uy, lz, uz) in units of 0.69 m.
     pub workspace: Option<[f32; 6]>,
+    /// For generated motion with a box per 30-frame window: the boxes, in
+    /// window order (window w covers frames 30w..30w + 30).
+    pub window_workspaces: Option<Vec<[f32; 6]>>,
     pub features: Vec<[f32; FEATURE_DIM]>,
 }
 
@@ -113,9 +116,13 @@ impl MotionFile {
             metadata.insert("segment".into(), segment.to_string());
             metadata.insert("first_frame".into(), first_frame.to_string());
         }
-        if let Some(b) = self.workspace {
-            let text: Vec<String> = b.iter().map(|v| v.to_string()).collect();
-            metadata.insert("workspace".into(), text.join(","));
+        let box_text = |b: &[f32; 6]| b.map(|v| v.to_string()).join(",");
+        if let Some(b) = &self.workspace {
+            metadata.insert("workspace".into(), box_text(b));
+        }
+        if let Some(boxes) = &self.window_workspaces {
+            let text: Vec<String> = boxes.iter().map(box_text).collect();
+            metadata.insert("window_workspaces".into(), text.join(";"));
         }
         let schema = Arc::new(arrow_schema().with_metadata(metadata));
         let (wrists, joints) = self.decoded();
@@ -183,20 +190,28 @@ impl MotionFile {
         let fps: f64 = get("fps")?
             .parse()
             .map_err(|_| invalid("bad `fps` metadata".into()))?;
-        let workspace =
-            match metadata.get("workspace") {
-                None => None,
-                Some(text) => {
-                    let values: Vec<f32> = text
-                        .split(',')
-                        .map(|v| v.parse())
-                        .collect::<Result<_, _>>()
-                        .map_err(|_| invalid(format!("bad `workspace` metadata `{text}`")))?;
-                    Some(values.try_into().map_err(|_| {
-                        invalid(format!("`workspace` needs 6 values, found `{text}`"))
-                    })?)
-                }
-            };
+        let parse_box = |text: &str| -> Result<[f32; 6], MotionFileError> {
+            let values: Vec<f32> = text
+                .split(',')
+                .map(|v| v.parse())
+                .collect::<Result<_, _>>()
+                .map_err(|_| invalid(format!("bad workspace metadata `{text}`")))?;
+            values
+                .try_into()
+                .map_err(|_| invalid(format!("a workspace needs 6 values, found `{text}`")))
+        };
+        let workspace = metadata
+            .get("workspace")
+            .map(|text| parse_box(text))
+            .transpose()?;
+        let window_workspaces = metadata
+            .get("window_workspaces")
+            .map(|text| {
+                text.split(';')
+                    .map(parse_box)
+                    .collect::<Result<Vec<_>, _>>()
+            })
+            .transpose()?;
         let number = |key: &str| -> Result<Option<usize>, MotionFileError> {
             metadata
                 .get(key)
@@ -233,6 +248,7 @@ impl MotionFile {
             source_file: get("source_file")?,
             segment,
             workspace,
+            window_workspaces,
             features,
         })
     }

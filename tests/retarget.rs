@@ -346,6 +346,7 @@ fn swing_motion(path: &Path) -> MotionFile {
         source_file: "swing".into(),
         segment: None,
         workspace: None,
+        window_workspaces: None,
         features,
     };
     motion.write(path).unwrap();

@@ -627,14 +627,32 @@ fn demo_runs_every_stage_then_reuses_what_is_done() {
         .lines()
         .find(|l| l.starts_with("train  made"))
         .expect(&first);
-    assert!(line.contains("60 updates"), "{line}");
+    assert!(line.contains("1000 updates"), "{line}");
     let checkpoint = gestadapt::train::checkpoint::load(&out.join("train")).unwrap();
-    assert_eq!(checkpoint.meta.step, 60);
+    assert_eq!(checkpoint.meta.step, 1000);
     assert_eq!(checkpoint.meta.config.model.d_model, 128);
+    // And an 8-s clip is sampled in a box, with guidance and without.
+    let line = first
+        .lines()
+        .find(|l| l.starts_with("sample made"))
+        .expect(&first);
+    let summary = |name: &str| -> serde_json::Value {
+        let path = out.join("sample").join(name).join("summary.json");
+        serde_json::from_slice(&std::fs::read(path).unwrap()).unwrap()
+    };
+    let (guided, unguided) = (summary("guided"), summary("unguided"));
+    let v = |s: &serde_json::Value| s["violation_cm"].as_f64().expect("no divergence");
+    assert_eq!(guided["windows"], 4);
+    assert!(v(&guided) < v(&unguided), "{line}");
+    assert!(
+        line.contains(&format!("{:.2} cm with G = 96", v(&guided))),
+        "{line}"
+    );
+    assert!(out.join("sample/guided/motion.bvh").is_file());
 
     let second = run(&[]);
     assert!(!second.contains("made"), "{second}");
-    assert_eq!(second.matches("reused").count(), 13);
+    assert_eq!(second.matches("reused").count(), 14);
     assert!(second.contains("candidates"), "the funnel again: {second}");
 
     // A lost scan table is remade, and the split and build after it.
@@ -649,13 +667,18 @@ fn demo_runs_every_stage_then_reuses_what_is_done() {
     );
     assert_eq!(std::fs::read(out.join("build/build.json")).unwrap(), build);
 
-    let fresh = run(&["--fresh"]);
-    assert_eq!(fresh.matches("made").count(), 13, "{fresh}");
+    // The rest trains briefly: its clip diverges, which the demo reports.
+    let fresh = run(&["--fresh", "--train-steps", "60"]);
+    assert_eq!(fresh.matches("made").count(), 14, "{fresh}");
+    assert!(
+        fresh.contains("violation diverged without guidance"),
+        "{fresh}"
+    );
 
     // Another split seed redoes the split, build, report and training;
     // compare sees the moved recordings and nothing of the config.
-    let seeded = run(&["--seed", "7"]);
-    assert_eq!(seeded.matches("made").count(), 4, "{seeded}");
+    let seeded = run(&["--seed", "7", "--train-steps", "60"]);
+    assert_eq!(seeded.matches("made").count(), 5, "{seeded}");
     let other = dir.path().join("other");
     std::fs::create_dir_all(&other).unwrap();
     let copy = Command::new("cp")
@@ -667,8 +690,8 @@ fn demo_runs_every_stage_then_reuses_what_is_done() {
         .status()
         .unwrap();
     assert!(copy.success());
-    let again = run(&["--seed", "1"]);
-    assert_eq!(again.matches("made").count(), 4, "{again}");
+    let again = run(&["--seed", "1", "--train-steps", "60"]);
+    assert_eq!(again.matches("made").count(), 5, "{again}");
     let o = gestadapt(&[
         "compare",
         path_str(&out.join("build")),

@@ -89,7 +89,8 @@ fn motion_file_schema_matches_the_writer() {
                 "source_file": "file name of the source recording",
                 "segment": "optional: number of this part of a recording split at missing frames (#segN)",
                 "first_frame": "optional, with segment: 15 Hz index of the first row within the whole recording",
-                "workspace": "optional: lx,ux,ly,uy,lz,uz, normalised by 0.69 m, torso-centred"
+                "workspace": "optional: lx,ux,ly,uy,lz,uz, normalised by 0.69 m, torso-centred (for generated motion: the box of every window)",
+                "window_workspaces": "optional, for generated motion: one box per 30-frame window (window w covers frames 30w..30w+30), each lx,ux,ly,uy,lz,uz, separated by ';'"
             }
         }),
     );

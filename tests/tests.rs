@@ -6,11 +6,13 @@
 
 mod bad_input;
 mod build;
+mod bvh_export;
 mod cli;
 mod common;
 mod oracle;
 mod representation;
 mod retarget;
+mod sample;
 mod samples;
 mod scan_split;
 mod schemas;

@@ -79,6 +79,7 @@ pub fn run(args: ConvertArgs) -> anyhow::Result<()> {
             source_file: file_name.clone(),
             segment: take.segment.map(|n| (n, take.first_frame)),
             workspace: None,
+            window_workspaces: None,
             features: features.iter().map(|f| f.map(|v| v as f32)).collect(),
         };
         motion

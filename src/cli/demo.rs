@@ -1,7 +1,8 @@
 //! `gestadapt demo [--out DIR]`: the whole pipeline on synthetic corpora,
 //! stage by stage (synth → scan → split → build → stats, then retarget of
-//! one synthetic take onto the demo robot, then a short `tiny` training run
-//! on the shards), printing where each output went. A stage whose output exists and is newer than its inputs is reused,
+//! one synthetic take onto the demo robot, a short `tiny` training run on
+//! the shards, and an 8-s clip sampled in a wrist box with and without
+//! guidance), printing where each output went. A stage whose output exists and is newer than its inputs is reused,
 //! so a rerun over the same DIR only redoes what is missing or stale.
 
 use std::path::{Path, PathBuf};
@@ -23,8 +24,19 @@ use super::synth::SYNTHETIC_MODEL;
 /// no corpus would have a test side, so the demo holds out 30 %.
 const DEMO_TEST_FRACTION: f64 = 0.3;
 
-/// Updates of the demo's `tiny` training run (about 10 s on 2 cores).
-const DEMO_TRAIN_STEPS: u64 = 60;
+/// Updates of the demo's `tiny` training run (about a minute on 2 cores):
+/// after 300 the samples of the demo clip still leave the data's range
+/// (clean estimates near 20 where features lie in [−1, 1]), which `sample`
+/// reports as a divergence; after 1,000 they stay inside.
+const DEMO_TRAIN_STEPS: u64 = 1000;
+
+/// The demo's sampling box (lx, ux, ly, uy, lz, uz in arm lengths): about
+/// half the demo windows' median wrist envelope, so that the model's
+/// gestures have to change to stay inside it.
+const DEMO_BOX: &str = "-0.3,0.3,-0.6,0.0,0.2,0.6";
+
+/// Seconds of speech the demo samples gestures for (the paper's study clips).
+const DEMO_CLIP_S: f64 = 8.0;
 
 #[derive(Args, Debug)]
 pub struct DemoArgs {
@@ -34,6 +46,10 @@ pub struct DemoArgs {
     /// Redo every stage, even where its output is up to date.
     #[arg(long)]
     fresh: bool,
+    /// Updates of the demo's training run (fewer train faster; the clip
+    /// sampled after it diverges below about 1,000).
+    #[arg(long, value_name = "N", default_value_t = DEMO_TRAIN_STEPS)]
+    train_steps: u64,
     /// Seed of the train/test split (the synthetic corpora are always the
     /// same), e.g. to compare two demo builds with `gestadapt compare`.
     #[arg(long, value_name = "S", default_value_t = SplitConfig::default().seed)]
@@ -222,28 +238,100 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
 
     let train_dir = out.join("train");
     let checkpoint = train_dir.join(gestadapt::train::checkpoint::FILE);
-    let done = if !args.fresh && up_to_date(&checkpoint, std::slice::from_ref(&build_json)) {
-        Done::Reused
-    } else {
-        train_tiny(&build_dir, &train_dir)?;
-        Done::Made
-    };
+    // A run of another length (an older demo's) is redone.
+    let same_length = loss_ends(&train_dir.join("loss.jsonl"))
+        .is_ok_and(|(_, _, n)| n as u64 == args.train_steps);
+    let done =
+        if !args.fresh && same_length && up_to_date(&checkpoint, std::slice::from_ref(&build_json))
+        {
+            Done::Reused
+        } else {
+            train_tiny(&build_dir, &train_dir, args.train_steps)?;
+            Done::Made
+        };
     let (first, last, updates) = loss_ends(&train_dir.join("loss.jsonl"))?;
     println!(
         "train  {} {} (tiny, {updates} updates, loss {first:.3} → {last:.3})",
         done.word(),
         checkpoint.display()
     );
+
+    let sample_dir = out.join("sample");
+    let guided_summary = sample_dir.join("guided").join(super::sample::SUMMARY);
+    let done = if !args.fresh && up_to_date(&guided_summary, std::slice::from_ref(&checkpoint)) {
+        Done::Reused
+    } else {
+        sample_clip(&corpora, &train_dir, &sample_dir)?;
+        Done::Made
+    };
+    let read = |name: &str| -> anyhow::Result<serde_json::Value> {
+        let path = sample_dir.join(name).join(super::sample::SUMMARY);
+        let text = std::fs::read(&path).with_context(|| format!("reading {}", path.display()))?;
+        Ok(serde_json::from_slice(&text)?)
+    };
+    let (guided, unguided) = (read("guided")?, read("unguided")?);
+    let violation = |s: &serde_json::Value| match s["violation_cm"].as_f64() {
+        Some(v) => format!("{v:.2} cm"),
+        None => "diverged".into(),
+    };
+    println!(
+        "sample {} {} ({:.1} s, {} windows, DDPM: violation {} without guidance → {} with G = {})",
+        done.word(),
+        sample_dir.join("guided").join(super::sample::BVH).display(),
+        guided["audio_s"].as_f64().unwrap_or(f64::NAN),
+        guided["windows"],
+        violation(&unguided),
+        violation(&guided),
+        guided["guidance"].as_f64().unwrap_or(f64::NAN)
+    );
     Ok(())
 }
 
-/// A fresh `tiny` run of [`DEMO_TRAIN_STEPS`] updates in `dir`.
-fn train_tiny(build_dir: &Path, dir: &Path) -> anyhow::Result<()> {
+/// Samples the first [`DEMO_CLIP_S`] seconds of the first synthetic BEAT
+/// take's speech in [`DEMO_BOX`] with the demo model, with the paper's
+/// guidance (`guided/`) and without it (`unguided/`), on the same seed.
+fn sample_clip(corpora: &Path, train_dir: &Path, dir: &Path) -> anyhow::Result<()> {
+    let beat = corpora.join("beat");
+    let audio = walkdir::WalkDir::new(&beat)
+        .sort_by_file_name()
+        .into_iter()
+        .filter_map(Result::ok)
+        .map(|e| e.into_path())
+        .find(|p| p.extension().is_some_and(|e| e.eq_ignore_ascii_case("wav")))
+        .with_context(|| format!("{}: no WAV to sample for", beat.display()))?;
+    for (name, guidance) in [
+        ("unguided", 0.0),
+        ("guided", gestadapt::sample::sampler::DEFAULT_GUIDANCE),
+    ] {
+        let args = super::sample::SampleArgs {
+            checkpoint: train_dir.to_path_buf(),
+            audio: audio.clone(),
+            workspace: Some(DEMO_BOX.into()),
+            workspaces: None,
+            duration: Some(DEMO_CLIP_S),
+            history: None,
+            guidance,
+            sampler: super::sample::SamplerKind::Ddpm,
+            steps: None,
+            seed: 0,
+            divergence_bound: gestadapt::sample::sampler::DEFAULT_DIVERGENCE_BOUND,
+            json: false,
+            out: dir.join(name),
+        };
+        // A divergence is reported in the summary (and the stage line), not
+        // an error of the demo.
+        super::sample::run_sampling(&args)?;
+    }
+    Ok(())
+}
+
+/// A fresh `tiny` run of `steps` updates in `dir`.
+fn train_tiny(build_dir: &Path, dir: &Path, steps: u64) -> anyhow::Result<()> {
     if dir.exists() {
         std::fs::remove_dir_all(dir).with_context(|| format!("removing {}", dir.display()))?;
     }
     let mut config = gestadapt::model::Config::preset("tiny")?;
-    config.train.steps = DEMO_TRAIN_STEPS;
+    config.train.steps = steps;
     let options = gestadapt::train::TrainOptions {
         shards: build_dir.to_path_buf(),
         out: dir.to_path_buf(),
@@ -295,6 +383,7 @@ fn retarget_take(beat_scan: &Path, dir: &Path) -> anyhow::Result<()> {
         source_file: row.id.clone(),
         segment: None,
         workspace: None,
+        window_workspaces: None,
         features: features.iter().map(|f| f.map(|v| v as f32)).collect(),
     };
     let (wrists, _) = motion.decoded();

@@ -7,6 +7,7 @@ mod convert;
 mod demo;
 mod inspect;
 mod retarget;
+mod sample;
 mod scan;
 mod split;
 mod stats;
@@ -85,6 +86,9 @@ enum Command {
     /// Train the workspace-conditioned diffusion model on a build's train
     /// shards (resumable; `--preset tiny` for a CPU).
     Train(train::TrainArgs),
+    /// Generate gestures for a whole audio track inside a wrist box from a
+    /// trained checkpoint (guided DDPM, or the fast DDIM sampler).
+    Sample(sample::SampleArgs),
     /// Run the pipeline on synthetic corpora it writes first (synth, scan,
     /// split, build, stats, retarget, train), reusing what an earlier run
     /// over the same directory made.
@@ -199,6 +203,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Compare(args) => stats::run_compare(args),
         Command::Retarget(args) => retarget::run(args),
         Command::Train(args) => train::run(args),
+        Command::Sample(args) => sample::run(args),
         Command::Demo(args) => demo::run(args),
     }?;
     Ok(ExitCode::SUCCESS)

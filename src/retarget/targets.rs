@@ -217,6 +217,7 @@ mod tests {
             source_file: "test".into(),
             segment: None,
             workspace: None,
+            window_workspaces: None,
             features: frames,
         }
     }
