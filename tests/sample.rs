@@ -303,3 +303,60 @@ fn per_window_boxes_reach_the_windows_and_the_motion_file() {
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("--sampler ddim"));
 }
+
+#[test]
+fn a_holistic_model_without_workspace_tokens_samples_unit_features() {
+    let test = "a_holistic_model_without_workspace_tokens_samples_unit_features";
+    let Some(speech) = shared(test, SPEECH) else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("run");
+    let o = gestadapt(&[
+        "train",
+        "--shards",
+        s(crate::train::fixture()),
+        "--preset",
+        "tiny",
+        "--steps",
+        "20",
+        "--holistic",
+        "--no-workspace",
+        "--out",
+        s(&run),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let out = dir.path().join("out");
+    let workspace = format!("--workspace={BOX}");
+    let o = gestadapt(&[
+        "sample",
+        "--checkpoint",
+        s(&run),
+        "--audio",
+        s(&speech),
+        &workspace,
+        "--duration",
+        "2",
+        "--sampler",
+        "ddim",
+        "--steps",
+        "5",
+        "--divergence-bound",
+        "1e6",
+        "--out",
+        s(&out),
+        "--json",
+    ]);
+    let summary = json(&o);
+    assert_eq!(summary["frames"], 30);
+    // 111-D bone directions come back as valid 123-D features: unit body
+    // directions and palm axes.
+    let motion = MotionFile::read(&out.join("motion.parquet")).unwrap();
+    assert_eq!(motion.features.len(), 30);
+    for frame in &motion.features {
+        for v in frame[..33].chunks(3) {
+            let norm = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+            assert!((norm - 1.0).abs() < 1e-5, "{norm}");
+        }
+    }
+}
