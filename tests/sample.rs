@@ -230,23 +230,22 @@ fn per_window_boxes_reach_the_windows_and_the_motion_file() {
         "# one per window\n-0.3,0.3,-0.6,0,0.2,0.6\n-0.5,0.5,-0.7,0.1,0.1,0.7\n",
     )
     .unwrap();
-    let out = dir.path().join("out");
-    let summary = json(&sample(
-        &speech,
-        &out,
-        &[
+    // Three seconds (two windows) with the fast sampler, the bound lifted.
+    let short = |out: &Path, extra: &[&str]| {
+        let mut args = vec![
             "--workspaces",
             s(&boxes),
             "--duration",
             "3",
             "--sampler",
             "ddim",
-            "--steps",
-            "5",
-            "--divergence-bound",
-            "1e6",
-        ],
-    ));
+        ];
+        args.extend(["--steps", "5", "--divergence-bound", "1e6"]);
+        args.extend(extra);
+        json(&sample(&speech, out, &args))
+    };
+    let out = dir.path().join("out");
+    let summary = short(&out, &[]);
     assert_eq!(
         summary["per_window"][1]["workspace"],
         serde_json::json!([-0.5, 0.5, -0.7, 0.1, 0.1, 0.7])
@@ -263,24 +262,8 @@ fn per_window_boxes_reach_the_windows_and_the_motion_file() {
     // The history is used: starting from the first run's last frames
     // changes the first window.
     let history_out = dir.path().join("from-history");
-    json(&sample(
-        &speech,
-        &history_out,
-        &[
-            "--workspaces",
-            s(&boxes),
-            "--duration",
-            "3",
-            "--sampler",
-            "ddim",
-            "--steps",
-            "5",
-            "--divergence-bound",
-            "1e6",
-            "--history",
-            s(&out.join("motion.parquet")),
-        ],
-    ));
+    let first_motion = out.join("motion.parquet");
+    short(&history_out, &["--history", s(&first_motion)]);
     let continued = MotionFile::read(&history_out.join("motion.parquet")).unwrap();
     assert_ne!(continued.features[0], motion.features[0]);
 

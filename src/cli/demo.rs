@@ -257,8 +257,9 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
     );
 
     let sample_dir = out.join("sample");
-    let guided_summary = sample_dir.join("guided").join(super::sample::SUMMARY);
-    let done = if !args.fresh && up_to_date(&guided_summary, std::slice::from_ref(&checkpoint)) {
+    let summaries = ["guided", "unguided"].map(|n| sample_dir.join(n).join(super::sample::SUMMARY));
+    let current = |s: &PathBuf| up_to_date(s, std::slice::from_ref(&checkpoint));
+    let done = if !args.fresh && summaries.iter().all(current) {
         Done::Reused
     } else {
         sample_clip(&corpora, &train_dir, &sample_dir)?;

@@ -90,7 +90,7 @@ enum Command {
     /// trained checkpoint (guided DDPM, or the fast DDIM sampler).
     Sample(sample::SampleArgs),
     /// Run the pipeline on synthetic corpora it writes first (synth, scan,
-    /// split, build, stats, retarget, train), reusing what an earlier run
+    /// split, build, stats, retarget, train, sample), reusing what an earlier run
     /// over the same directory made.
     Demo(demo::DemoArgs),
 }
