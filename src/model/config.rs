@@ -161,8 +161,7 @@ impl Config {
     pub fn validate(&self) -> Result<(), ConfigError> {
         let m = &self.model;
         let d = &self.diffusion;
-        let t = &self.train;
-        let checks: [(bool, &str); 14] = [
+        let checks: [(bool, &str); 7] = [
             (
                 m.d_model > 0 && m.heads > 0 && m.d_model % m.heads == 0,
                 "model.d_model must be a positive multiple of model.heads",
@@ -185,6 +184,18 @@ impl Config {
                 0.0 < d.beta_start && d.beta_start <= d.beta_end && d.beta_end < 1.0,
                 "diffusion betas must satisfy 0 < beta_start <= beta_end < 1",
             ),
+        ];
+        first_failure(&checks)?;
+        self.train.validate()
+    }
+}
+
+impl TrainConfig {
+    /// The checks every training run needs (the model's and the FGD
+    /// extractor's alike).
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let t = self;
+        let checks: [(bool, &str); 7] = [
             (
                 t.batch > 0 && t.steps > 0,
                 "train.batch and train.steps must be positive",
@@ -208,10 +219,14 @@ impl Config {
             ),
             (t.min_std > 0.0, "train.min_std must be positive"),
         ];
-        match checks.iter().find(|(ok, _)| !ok) {
-            Some((_, message)) => Err(ConfigError::Invalid(message.to_string())),
-            None => Ok(()),
-        }
+        first_failure(&checks)
+    }
+}
+
+fn first_failure(checks: &[(bool, &str)]) -> Result<(), ConfigError> {
+    match checks.iter().find(|(ok, _)| !ok) {
+        Some((_, message)) => Err(ConfigError::Invalid(message.to_string())),
+        None => Ok(()),
     }
 }
 

@@ -271,6 +271,91 @@ impl Reader {
     }
 }
 
+/// One window of a split, located and labelled (its motion and audio are
+/// read later, a few row groups at a time, by [`Split::read`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Entry {
+    pub id: RowId,
+    pub corpus: String,
+    pub recording: String,
+    pub envelope: [f32; 6],
+}
+
+/// Every window of one split of a build (`val`, `test`), in file order:
+/// evaluation reads it whole rather than shuffled.
+pub struct Split {
+    paths: Vec<PathBuf>,
+    pub entries: Vec<Entry>,
+}
+
+impl Split {
+    /// The shards of `split` listed in `dir/build.json`, indexed by their
+    /// corpus, recording and envelope columns.
+    pub fn open(dir: &Path, split: &str) -> Result<Split, ReaderError> {
+        let build = BuildJson::read(dir).map_err(|e| ReaderError::NotABuild {
+            dir: dir.to_path_buf(),
+            message: e.to_string(),
+        })?;
+        let prefix = format!("{split}/");
+        let paths: Vec<PathBuf> = build
+            .shards
+            .iter()
+            .filter(|s| s.path.starts_with(&prefix))
+            .map(|s| dir.join(&s.path))
+            .collect();
+        let mut entries = Vec::new();
+        for (shard, path) in paths.iter().enumerate() {
+            for (group, rows) in row_group_sizes(path)?.into_iter().enumerate() {
+                let rows: Vec<u32> = (0..rows as u32).collect();
+                let labels = ["corpus", "recording", "envelope"];
+                for_rows(path, group, &labels, &rows, |batch, i, row| {
+                    let text = |name: &str| -> Result<String, ReaderError> {
+                        batch
+                            .column_by_name(name)
+                            .and_then(|c| c.as_any().downcast_ref::<StringArray>())
+                            .map(|c| c.value(i).to_string())
+                            .ok_or_else(|| {
+                                invalid(path, &format!("`{name}` is not a string column"))
+                            })
+                    };
+                    let envelope = list_values::<Float32Array>(path, batch, "envelope", 6)?;
+                    let mut env = [0f32; 6];
+                    env.copy_from_slice(&envelope.values()[6 * i..6 * i + 6]);
+                    entries.push(Entry {
+                        id: RowId {
+                            shard: shard as u32,
+                            group: group as u32,
+                            row,
+                        },
+                        corpus: text("corpus")?,
+                        recording: text("recording")?,
+                        envelope: env,
+                    });
+                    Ok(())
+                })?;
+            }
+        }
+        Ok(Split { paths, entries })
+    }
+
+    /// The windows at `ids`, in the order given.
+    pub fn read(&self, ids: &[RowId]) -> Result<Vec<Window>, ReaderError> {
+        let mut sorted = ids.to_vec();
+        sorted.sort_unstable();
+        sorted.dedup();
+        let mut found = std::collections::HashMap::new();
+        for group in sorted.chunk_by(|a, b| (a.shard, a.group) == (b.shard, b.group)) {
+            let shard = group[0].shard as usize;
+            let path = &self.paths[shard];
+            let rows: Vec<u32> = group.iter().map(|id| id.row).collect();
+            for w in read_rows(path, shard, group[0].group as usize, &rows)? {
+                found.insert(w.id, w);
+            }
+        }
+        Ok(ids.iter().map(|id| found[id].clone()).collect())
+    }
+}
+
 fn invalid(path: &Path, message: &str) -> ReaderError {
     ReaderError::File(ParquetFileError::Invalid {
         path: path.to_path_buf(),
