@@ -143,15 +143,16 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// A progress bar on stderr (hidden when it is not a terminal) with `template`.
+pub fn progress_bar(template: &str) -> indicatif::ProgressBar {
+    indicatif::ProgressBar::new(0)
+        .with_style(indicatif::ProgressStyle::with_template(template).expect("a valid template"))
+}
+
 /// Trains with a progress bar on stderr (hidden when it is not a terminal).
 pub fn run_training(options: &TrainOptions) -> anyhow::Result<gestadapt::train::Outcome> {
     gestadapt::train::keep_freed_memory();
-    let bar = indicatif::ProgressBar::new(0).with_style(
-        indicatif::ProgressStyle::with_template(
-            "{bar:30} {pos}/{len} updates, {msg}, {elapsed} (ETA {eta})",
-        )
-        .expect("a valid template"),
-    );
+    let bar = progress_bar("{bar:30} {pos}/{len} updates, {msg}, {elapsed} (ETA {eta})");
     let mut on = |event: Event| match event {
         Event::Started {
             step,
