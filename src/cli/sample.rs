@@ -131,7 +131,25 @@ fn usage(err: impl std::fmt::Display) -> anyhow::Error {
 
 /// The sampler settings of a command line, checked against the model's K.
 pub fn settings(args: &SampleArgs, steps: usize) -> anyhow::Result<Settings> {
-    let method = match (args.sampler, args.steps) {
+    sampler_settings(
+        args.sampler,
+        args.steps,
+        args.guidance,
+        args.divergence_bound,
+        steps,
+    )
+}
+
+/// Settings from `--sampler`, `--steps`, `--guidance` and
+/// `--divergence-bound`, checked against the model's K (`steps`).
+pub fn sampler_settings(
+    kind: SamplerKind,
+    requested: Option<usize>,
+    guidance: f64,
+    divergence_bound: f64,
+    steps: usize,
+) -> anyhow::Result<Settings> {
+    let method = match (kind, requested) {
         (SamplerKind::Ddpm, None) => Method::Ddpm,
         (SamplerKind::Ddpm, Some(n)) if n == steps => Method::Ddpm,
         (SamplerKind::Ddpm, Some(n)) => {
@@ -148,24 +166,28 @@ pub fn settings(args: &SampleArgs, steps: usize) -> anyhow::Result<Settings> {
             Method::Ddim { steps: n }
         }
     };
-    if !args.guidance.is_finite() || args.guidance < 0.0 {
+    check_guidance(guidance)?;
+    if !divergence_bound.is_finite() || divergence_bound <= 0.0 {
         return Err(usage(format!(
-            "--guidance {}: needs a finite G ≥ 0",
-            args.guidance
-        )));
-    }
-    if !args.divergence_bound.is_finite() || args.divergence_bound <= 0.0 {
-        return Err(usage(format!(
-            "--divergence-bound {}: needs a positive bound",
-            args.divergence_bound
+            "--divergence-bound {divergence_bound}: needs a positive bound"
         )));
     }
     Ok(Settings {
         method,
-        guidance: args.guidance,
-        divergence_bound: args.divergence_bound,
+        guidance,
+        divergence_bound,
         ..Settings::paper(steps)
     })
+}
+
+/// A usable guidance strength: finite and ≥ 0.
+pub fn check_guidance(guidance: f64) -> anyhow::Result<()> {
+    if !guidance.is_finite() || guidance < 0.0 {
+        return Err(usage(format!(
+            "--guidance {guidance}: needs a finite G ≥ 0"
+        )));
+    }
+    Ok(())
 }
 
 fn workspaces(args: &SampleArgs) -> anyhow::Result<Workspaces> {

@@ -179,7 +179,7 @@ pub fn joints_of(frame: &[f32], representation: Representation) -> Joints {
 
 /// A frame of the model's output as valid features: decoded, then encoded
 /// again, so directions are unit and palm frames orthonormal.
-fn tidy(frame: &[f32], representation: Representation) -> Result<Frame, EncodeError> {
+pub fn tidy(frame: &[f32], representation: Representation) -> Result<Frame, EncodeError> {
     let encoded = features::encode(&joints_of(frame, representation))?;
     Ok(encoded.map(|v| v as f32))
 }
