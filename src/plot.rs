@@ -136,7 +136,7 @@ const FIGURE: (u32, u32) = (900, 700);
 /// the colour bar.
 const HEATMAP_FIGURE: (u32, u32) = (900, 760);
 
-const FAMILY: &str = "sans-serif";
+pub(crate) const FAMILY: &str = "sans-serif";
 const TITLE_PX: u32 = 24;
 const AXIS_DESC_PX: u32 = 18;
 const TICK_PX: u32 = 15;
@@ -328,7 +328,7 @@ impl PxRect {
 // Rendering and atomic writing.
 
 /// Registers the embedded font once per process; every later call sees the first outcome.
-fn ensure_font(path: &Path) -> Result<(), PlotError> {
+pub(crate) fn ensure_font(path: &Path) -> Result<(), PlotError> {
     static FONT: OnceLock<Result<(), String>> = OnceLock::new();
     FONT.get_or_init(|| {
         plotters::style::register_font(FAMILY, FontStyle::Normal, dejavu::sans::regular())
