@@ -21,7 +21,7 @@ const SPEECH: &str = "samples/beat/2_scott_0_1_1.wav";
 const BOX: &str = "-0.3,0.3,-0.6,0.0,0.2,0.6";
 
 /// A tiny model trained on the train tests' build, once per test run.
-fn model() -> &'static Path {
+pub fn model() -> &'static Path {
     static MODEL: OnceLock<PathBuf> = OnceLock::new();
     MODEL.get_or_init(|| {
         let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("sample-model");

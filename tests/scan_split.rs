@@ -649,10 +649,46 @@ fn demo_runs_every_stage_then_reuses_what_is_done() {
         "{line}"
     );
     assert!(out.join("sample/guided/motion.bvh").is_file());
+    // Then a brief FGD extractor, the evaluation of the demo model on the
+    // test windows with the fast sampler at G = 0 and 96, and the clip as
+    // a GIF.
+    assert!(first.contains("fgd    made"), "{first}");
+    assert!(out.join("fgd/fgd.safetensors").is_file());
+    let line = first
+        .lines()
+        .find(|l| l.starts_with("eval   made"))
+        .expect(&first);
+    let report: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("eval/eval.json")).unwrap()).unwrap();
+    let rows = report["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 2, "{line}");
+    for row in rows {
+        assert_eq!(row["runs"].as_array().unwrap().len(), 2);
+        assert!(
+            row["summary"]["fgd"]["mean"].as_f64().unwrap() > 0.0,
+            "{line}"
+        );
+    }
+    let violation = |row: usize| {
+        rows[row]["summary"]["violation_cm"]["mean"]
+            .as_f64()
+            .unwrap()
+    };
+    assert!(
+        line.contains("G = 0: FGD")
+            && line.contains(&format!("violation {:.2} cm", violation(0)))
+            && line.contains(&format!("violation {:.2} cm", violation(1))),
+        "{line}"
+    );
+    assert!(std::fs::read_to_string(out.join("eval/eval.md"))
+        .unwrap()
+        .contains("| Reference motion |"));
+    assert!(first.contains("render made"), "{first}");
+    assert!(out.join("render/clip.gif").is_file());
 
     let second = run(&[]);
     assert!(!second.contains("made"), "{second}");
-    assert_eq!(second.matches("reused").count(), 14);
+    assert_eq!(second.matches("reused").count(), 17);
     assert!(second.contains("candidates"), "the funnel again: {second}");
 
     // A lost scan table is remade, and the split and build after it.
@@ -669,16 +705,17 @@ fn demo_runs_every_stage_then_reuses_what_is_done() {
 
     // The rest trains briefly: its clip diverges, which the demo reports.
     let fresh = run(&["--fresh", "--train-steps", "60"]);
-    assert_eq!(fresh.matches("made").count(), 14, "{fresh}");
+    assert_eq!(fresh.matches("made").count(), 16, "{fresh}");
     assert!(
         fresh.contains("violation diverged without guidance"),
         "{fresh}"
     );
+    assert!(fresh.contains("render skipped"), "{fresh}");
 
     // Another split seed redoes the split, build, report and training;
     // compare sees the moved recordings and nothing of the config.
     let seeded = run(&["--seed", "7", "--train-steps", "60"]);
-    assert_eq!(seeded.matches("made").count(), 5, "{seeded}");
+    assert_eq!(seeded.matches("made").count(), 7, "{seeded}");
     let other = dir.path().join("other");
     std::fs::create_dir_all(&other).unwrap();
     let copy = Command::new("cp")
@@ -691,7 +728,7 @@ fn demo_runs_every_stage_then_reuses_what_is_done() {
         .unwrap();
     assert!(copy.success());
     let again = run(&["--seed", "1", "--train-steps", "60"]);
-    assert_eq!(again.matches("made").count(), 5, "{again}");
+    assert_eq!(again.matches("made").count(), 7, "{again}");
     let o = gestadapt(&[
         "compare",
         path_str(&out.join("build")),

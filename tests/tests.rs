@@ -9,6 +9,7 @@ mod build;
 mod bvh_export;
 mod cli;
 mod common;
+mod eval;
 mod oracle;
 mod representation;
 mod retarget;

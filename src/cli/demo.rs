@@ -1,8 +1,10 @@
 //! `gestadapt demo [--out DIR]`: the whole pipeline on synthetic corpora,
 //! stage by stage (synth → scan → split → build → stats, then retarget of
 //! one synthetic take onto the demo robot, a short `tiny` training run on
-//! the shards, and an 8-s clip sampled in a wrist box with and without
-//! guidance), printing where each output went. A stage whose output exists and is newer than its inputs is reused,
+//! the shards, an 8-s clip sampled in a wrist box with and without
+//! guidance, a brief FGD extractor, the evaluation of the demo model on the
+//! test windows with the fast sampler, and the clip rendered as a GIF),
+//! printing where each output went. A stage whose output exists and is newer than its inputs is reused,
 //! so a rerun over the same DIR only redoes what is missing or stale.
 
 use std::path::{Path, PathBuf};
@@ -37,6 +39,14 @@ const DEMO_BOX: &str = "-0.3,0.3,-0.6,0.0,0.2,0.6";
 
 /// Seconds of speech the demo samples gestures for (the paper's study clips).
 const DEMO_CLIP_S: f64 = 8.0;
+
+/// The demo's FGD extractor: a brief run (the shipped configuration trains
+/// 20,000 updates of 128 windows).
+const DEMO_FGD_STEPS: u64 = 300;
+const DEMO_FGD_BATCH: usize = 32;
+
+/// Runs of the demo's evaluation (the paper reports 5).
+const DEMO_EVAL_RUNS: usize = 2;
 
 #[derive(Args, Debug)]
 pub struct DemoArgs {
@@ -284,6 +294,143 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
         violation(&unguided),
         violation(&guided),
         guided["guidance"].as_f64().unwrap_or(f64::NAN)
+    );
+
+    let fgd_dir = out.join("fgd");
+    let extractor = fgd_dir.join(gestadapt::fgd::train::FILE);
+    let done = if !args.fresh && up_to_date(&extractor, std::slice::from_ref(&build_json)) {
+        Done::Reused
+    } else {
+        if fgd_dir.exists() {
+            std::fs::remove_dir_all(&fgd_dir)
+                .with_context(|| format!("removing {}", fgd_dir.display()))?;
+        }
+        let mut config = gestadapt::fgd::FgdConfig::default_config();
+        config.train.steps = DEMO_FGD_STEPS;
+        config.train.batch = DEMO_FGD_BATCH;
+        config.train.shuffle_buffer = 256;
+        super::train_fgd::run_training(&gestadapt::fgd::train::TrainOptions {
+            shards: build_dir.clone(),
+            out: fgd_dir.clone(),
+            config,
+        })?;
+        Done::Made
+    };
+    let meta = gestadapt::fgd::Extractor::load(&fgd_dir)?.meta;
+    println!(
+        "fgd    {} {} ({} updates, loss {:.3}, held-out loss {})",
+        done.word(),
+        extractor.display(),
+        meta.step,
+        meta.train_loss.unwrap_or(f64::NAN),
+        meta.held_out_loss
+            .map_or("—".to_string(), |v| format!("{v:.3}"))
+    );
+
+    let eval_dir = out.join("eval");
+    let eval_json = eval_dir.join(super::eval::JSON);
+    let done = if !args.fresh && up_to_date(&eval_json, &[checkpoint.clone(), extractor.clone()]) {
+        Done::Reused
+    } else {
+        let options = gestadapt::eval::EvalOptions {
+            models: vec![gestadapt::eval::Model {
+                checkpoint: train_dir.clone(),
+                label: Some("demo model".into()),
+            }],
+            fgd: fgd_dir.clone(),
+            shards: build_dir.clone(),
+            split: "test".into(),
+            runs: DEMO_EVAL_RUNS,
+            guidance: vec![0.0, gestadapt::sample::sampler::DEFAULT_GUIDANCE],
+            settings: gestadapt::sample::sampler::Settings {
+                method: gestadapt::sample::sampler::Method::Ddim { steps: 20 },
+                ..gestadapt::sample::sampler::Settings::paper(
+                    gestadapt::train::checkpoint::load(&train_dir)?
+                        .meta
+                        .config
+                        .diffusion
+                        .steps,
+                )
+            },
+            boxes: gestadapt::eval::Boxes::Reference,
+            limit: None,
+            seed: 0,
+            batch: 64,
+        };
+        let report = super::eval::run_eval(&options)?;
+        super::eval::write(&report, &eval_dir)?;
+        Done::Made
+    };
+    let report: serde_json::Value = serde_json::from_slice(
+        &std::fs::read(&eval_json).with_context(|| format!("reading {}", eval_json.display()))?,
+    )?;
+    let row = |i: usize| -> String {
+        let r = &report["rows"][i];
+        let mean = |name: &str| {
+            r["summary"][name]["mean"]
+                .as_f64()
+                .map_or("—".to_string(), |v| format!("{v:.2}"))
+        };
+        let diverged: u64 = r["runs"].as_array().map_or(0, |runs| {
+            runs.iter()
+                .filter_map(|m| m["diverged_windows"].as_u64())
+                .sum()
+        });
+        let note = if diverged > 0 {
+            format!(", {diverged} windows diverged")
+        } else {
+            String::new()
+        };
+        format!(
+            "G = {}: FGD {}, violation {} cm{note}",
+            r["guidance"].as_f64().unwrap_or(f64::NAN),
+            mean("fgd"),
+            mean("violation_cm")
+        )
+    };
+    println!(
+        "eval   {} {} ({} test windows, DDIM 20, {} runs; {}; {})",
+        done.word(),
+        eval_dir.join(super::eval::MARKDOWN).display(),
+        report["windows"],
+        DEMO_EVAL_RUNS,
+        row(0),
+        row(1),
+    );
+
+    let clip = out.join("render").join("clip.gif");
+    let motions = ["guided", "unguided"].map(|n| sample_dir.join(n).join(super::sample::MOTION));
+    if !motions.iter().all(|m| m.exists()) {
+        println!("render skipped (the sampled clip diverged: no motion to draw)");
+        return Ok(());
+    }
+    let done = if !args.fresh && up_to_date(&clip, &motions) {
+        Done::Reused
+    } else {
+        std::fs::create_dir_all(clip.parent().expect("a directory"))
+            .with_context(|| format!("creating {}", clip.display()))?;
+        let args = super::render::RenderArgs {
+            motions: motions.to_vec(),
+            audio: guided["audio"].as_str().map(PathBuf::from),
+            workspace: Some(DEMO_BOX.into()),
+            label: vec![
+                format!("G = {}", gestadapt::sample::sampler::DEFAULT_GUIDANCE),
+                "G = 0".into(),
+            ],
+            anonymise: false,
+            seed: 0,
+            duration: Some(DEMO_CLIP_S),
+            size: gestadapt::render::Layout::default().panel_px,
+            json: false,
+            out: clip.clone(),
+        };
+        super::render::render_motions(&args)?;
+        Done::Made
+    };
+    println!(
+        "render {} {} (the sampled clip with and without guidance, front and side views)",
+        done.word(),
+        clip.display()
     );
     Ok(())
 }

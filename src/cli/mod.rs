@@ -5,7 +5,9 @@ mod build;
 mod check_representation;
 mod convert;
 mod demo;
+mod eval;
 mod inspect;
+mod render;
 mod retarget;
 mod sample;
 mod scan;
@@ -13,6 +15,7 @@ mod split;
 mod stats;
 mod synth;
 mod train;
+mod train_fgd;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -89,8 +92,18 @@ enum Command {
     /// Generate gestures for a whole audio track inside a wrist box from a
     /// trained checkpoint (guided DDPM, or the fast DDIM sampler).
     Sample(sample::SampleArgs),
+    /// Train the FGD feature extractor (a gesture autoencoder over 34-frame
+    /// windows) on a build's train shards.
+    TrainFgd(train_fgd::TrainFgdArgs),
+    /// Evaluate checkpoints on a split: FGD, BC, Jerk and Violation over
+    /// several runs, as the paper's Tables I and III.
+    Eval(eval::EvalArgs),
+    /// Draw motions side by side (front and side views, wrist boxes, the
+    /// speech's waveform) as an animated GIF, an MP4 or PNG frames.
+    Render(render::RenderArgs),
     /// Run the pipeline on synthetic corpora it writes first (synth, scan,
-    /// split, build, stats, retarget, train, sample), reusing what an earlier run
+    /// split, build, stats, retarget, train, sample, train-fgd, eval,
+    /// render), reusing what an earlier run
     /// over the same directory made.
     Demo(demo::DemoArgs),
 }
@@ -204,6 +217,9 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Retarget(args) => retarget::run(args),
         Command::Train(args) => train::run(args),
         Command::Sample(args) => sample::run(args),
+        Command::TrainFgd(args) => train_fgd::run(args),
+        Command::Eval(args) => eval::run(args),
+        Command::Render(args) => render::run(args),
         Command::Demo(args) => demo::run(args),
     }?;
     Ok(ExitCode::SUCCESS)
