@@ -81,6 +81,56 @@ fn main() {
         wall * per
     );
     side_by_side(&root, &demo.join("build"));
+    rendering(&demo);
+}
+
+/// Rendering the demo's two sampled 8-s clips side by side with their
+/// audio: drawing, and encoding the GIF.
+fn rendering(demo: &Path) {
+    use gestadapt::render::{render, write_gif, Clip, Layout};
+    let clips: Vec<Clip> = ["guided", "unguided"]
+        .iter()
+        .filter_map(|name| {
+            let motion = gestadapt::motion_file::MotionFile::read(
+                &demo.join("sample").join(name).join("motion.parquet"),
+            )
+            .ok()?;
+            let joints = motion
+                .features
+                .iter()
+                .map(|f| {
+                    let p = gestadapt::features::decode(&f.map(f64::from));
+                    std::array::from_fn(|j| [p[j].x, p[j].y, p[j].z])
+                })
+                .collect();
+            Some(Clip {
+                label: name.to_string(),
+                joints,
+                workspace: motion.workspace.map(|b| b.map(f64::from)),
+            })
+        })
+        .collect();
+    if clips.len() < 2 {
+        println!("  render skipped: the demo's sampled clips diverged");
+        return;
+    }
+    let audio = vec![0.0f32; 8 * 16_000];
+    let layout = Layout::default();
+    let began = Instant::now();
+    let frames = render(&clips, Some(&audio), 16_000, &layout).expect("render");
+    let drawing = began.elapsed().as_secs_f64();
+    let dir = tempfile::tempdir().expect("a temporary directory");
+    let began = Instant::now();
+    write_gif(&dir.path().join("clip.gif"), &frames, layout.fps).expect("GIF");
+    let encoding = began.elapsed().as_secs_f64();
+    println!(
+        "  render, two 8-s clips side by side ({} frames of {} × {}): drawing {:.1} ms a frame, GIF {:.1} ms a frame",
+        frames.len(),
+        frames[0].width,
+        frames[0].height,
+        1e3 * drawing / frames.len() as f64,
+        1e3 * encoding / frames.len() as f64
+    );
 }
 
 /// Our onsets and Fréchet distance against librosa's and scipy's on the

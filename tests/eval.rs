@@ -363,3 +363,78 @@ fn eval_marks_diverged_rows_and_refuses_bad_input() {
         assert!(stderr.contains(message), "{args:?}: {stderr}");
     }
 }
+
+/// A motion file of one test window of the fixture's build.
+fn window_motion(index: usize, path: &Path) {
+    let split = gestadapt::train::reader::Split::open(crate::train::fixture(), "test").unwrap();
+    let window = &split.read(&[split.entries[index].id]).unwrap()[0];
+    let motion = gestadapt::motion_file::MotionFile {
+        fps: 15.0,
+        corpus: "beat".into(),
+        source_file: format!("window{index}"),
+        segment: None,
+        workspace: Some(window.envelope),
+        window_workspaces: None,
+        features: window
+            .motion
+            .chunks_exact(123)
+            .map(|f| f.try_into().unwrap())
+            .collect(),
+    };
+    motion.write(path).unwrap();
+}
+
+#[test]
+fn render_draws_motions_side_by_side_as_a_gif_with_anonymised_labels() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = (dir.path().join("a.parquet"), dir.path().join("b.parquet"));
+    window_motion(0, &a);
+    window_motion(5, &b);
+    let gif = dir.path().join("stimulus.gif");
+    let summary = json(&gestadapt(&[
+        "render",
+        s(&a),
+        s(&b),
+        "--anonymise",
+        "--seed",
+        "3",
+        "--json",
+        "--out",
+        s(&gif),
+    ]));
+    assert_eq!(summary["frames"], 34);
+    // The key says which letter is which file.
+    let key: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("stimulus.gif.key.json")).unwrap())
+            .unwrap();
+    let mut files: Vec<&str> = ["A", "B"].iter().map(|l| key[l].as_str().unwrap()).collect();
+    files.sort_unstable();
+    assert_eq!(files, [s(&a), s(&b)]);
+    // Any GIF decoder reads it: 34 frames of the reported size, two columns.
+    let mut options = gif::DecodeOptions::new();
+    options.set_color_output(gif::ColorOutput::RGBA);
+    let mut decoder = options.read_info(std::fs::File::open(&gif).unwrap()).unwrap();
+    let (w, h) = (decoder.width() as u64, decoder.height() as u64);
+    assert_eq!((w, h), (summary["width"].as_u64().unwrap(), summary["height"].as_u64().unwrap()));
+    let layout = gestadapt::render::Layout::default();
+    assert_eq!(w, 2 * layout.column_px() as u64);
+    let mut frames = 0;
+    while decoder.read_next_frame().unwrap().is_some() {
+        frames += 1;
+    }
+    assert_eq!(frames, 34);
+
+    // PNG frames, cut to one second.
+    let pngs = dir.path().join("frames");
+    let o = gestadapt(&["render", s(&a), "--duration", "1", "--out", s(&pngs)]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(std::fs::read_dir(&pngs).unwrap().count(), 15);
+
+    // Bad input: a label count that does not fit, a file that is not there.
+    let o = gestadapt(&["render", s(&a), s(&b), "--label", "x", "--out", s(&gif)]);
+    assert_eq!(o.status.code(), Some(2));
+    let missing = dir.path().join("missing.parquet");
+    let o = gestadapt(&["render", s(&missing), "--out", s(&gif)]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("missing.parquet"));
+}

@@ -355,6 +355,19 @@ mod tests {
     }
 
     #[test]
+    fn at_15_fps_beats_on_the_onsets_score_above_the_motion_half_a_second_late() {
+        // 0.5 s is 7.5 frames at 15 fps, so the motion's beat times are
+        // shifted rather than its frames.
+        let onsets: Vec<f64> = (1..10).map(f64::from).collect();
+        let beats = motion_beats_s(&pulsing(150, 15.0, 0.0), 15.0, SPEED_THRESHOLD);
+        let late: Vec<f64> = beats.iter().map(|t| t + 0.5).collect();
+        let good = beat_consistency(&beats, &onsets, SIGMA_S).unwrap();
+        let bad = beat_consistency(&late, &onsets, SIGMA_S).unwrap();
+        assert!((good - 1.0).abs() < 1e-9, "{good}");
+        assert!((bad - (-0.25_f64 / 0.18).exp()).abs() < 1e-9, "{bad}");
+    }
+
+    #[test]
     fn bc_wrists_degenerate_inputs() {
         let aligned = pulsing(150, 15.0, 0.0);
         assert_eq!(
