@@ -74,7 +74,7 @@ fn main() {
         rayon::current_num_threads()
     );
     println!(
-        "  per 1,000 windows: generation {:.2} s, metrics {:.2} s (of which the real windows' pass, once per evaluation: {:.2} s), wall {:.2} s",
+        "  per 1,000 windows: generation {:.2} s, metrics {:.2} s, the rest (loading, the real windows' onsets, scores and features, once per evaluation) {:.2} s, wall {:.2} s",
         generation * per,
         metrics * per,
         (wall - generation - metrics) * per,

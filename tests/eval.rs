@@ -57,6 +57,10 @@ fn fgd_agrees_with_scipys_sqrtm_route() {
     let oracle: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     let expected = oracle["fgd"].as_f64().unwrap();
     let ours = frechet_distance(&a, &b).unwrap();
+    eprintln!(
+        "FGD ours {ours:.12} scipy {expected:.12} (scipy {})",
+        oracle["scipy"]
+    );
     // Both are f64 with O(1e-13) relative round-off in the eigen route;
     // sqrtm's Schur iteration is good to ~1e-12 relative here.
     assert!(
@@ -118,6 +122,11 @@ fn onsets_agree_with_librosa_frame_for_frame_on_the_beat_speech() {
             .zip(&librosa)
             .map(|(a, b)| (a - b).abs())
             .fold(0.0, f64::max);
+        eprintln!(
+            "{}: {} onsets, envelope within {worst:.1e}",
+            wav.display(),
+            want.len()
+        );
         // librosa works in float32: its envelope values (O(1–30)) carry
         // ~1e-6 relative round-off.
         assert!(
@@ -128,25 +137,30 @@ fn onsets_agree_with_librosa_frame_for_frame_on_the_beat_speech() {
     }
 }
 
+/// `train-fgd` briefly (60 updates of 16) on the train tests' build into `out`.
+fn train_fgd_args(out: &Path) -> Vec<&str> {
+    vec![
+        "train-fgd",
+        "--shards",
+        s(crate::train::fixture()),
+        "--steps",
+        "60",
+        "--batch",
+        "16",
+        "--out",
+        s(out),
+    ]
+}
+
 /// An FGD extractor trained briefly on the train tests' build, once.
 fn extractor() -> &'static Path {
     static DIR: OnceLock<PathBuf> = OnceLock::new();
     DIR.get_or_init(|| {
         let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("eval-fgd");
         let _ = std::fs::remove_dir_all(&dir);
-        let o = gestadapt(&[
-            "train-fgd",
-            "--shards",
-            s(crate::train::fixture()),
-            "--steps",
-            "60",
-            "--batch",
-            "16",
-            "--json",
-            "--out",
-            s(&dir),
-        ]);
-        let outcome = json(&o);
+        let mut args = train_fgd_args(&dir);
+        args.push("--json");
+        let outcome = json(&gestadapt(&args));
         let (first, last) = (
             outcome["first_loss"].as_f64().unwrap(),
             outcome["last_loss"].as_f64().unwrap(),
@@ -165,17 +179,7 @@ fn train_fgd_is_deterministic_and_never_overwrites_an_extractor() {
     let dir = extractor();
     let again = tempfile::tempdir().unwrap();
     let out = again.path().join("fgd");
-    let args = [
-        "train-fgd",
-        "--shards",
-        s(crate::train::fixture()),
-        "--steps",
-        "60",
-        "--batch",
-        "16",
-        "--out",
-        s(&out),
-    ];
+    let args = train_fgd_args(&out);
     let o = gestadapt(&args);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let file = gestadapt::fgd::train::FILE;
@@ -407,15 +411,26 @@ fn render_draws_motions_side_by_side_as_a_gif_with_anonymised_labels() {
     let key: serde_json::Value =
         serde_json::from_slice(&std::fs::read(dir.path().join("stimulus.gif.key.json")).unwrap())
             .unwrap();
-    let mut files: Vec<&str> = ["A", "B"].iter().map(|l| key[l].as_str().unwrap()).collect();
+    let mut files: Vec<&str> = ["A", "B"]
+        .iter()
+        .map(|l| key[l].as_str().unwrap())
+        .collect();
     files.sort_unstable();
     assert_eq!(files, [s(&a), s(&b)]);
     // Any GIF decoder reads it: 34 frames of the reported size, two columns.
     let mut options = gif::DecodeOptions::new();
     options.set_color_output(gif::ColorOutput::RGBA);
-    let mut decoder = options.read_info(std::fs::File::open(&gif).unwrap()).unwrap();
+    let mut decoder = options
+        .read_info(std::fs::File::open(&gif).unwrap())
+        .unwrap();
     let (w, h) = (decoder.width() as u64, decoder.height() as u64);
-    assert_eq!((w, h), (summary["width"].as_u64().unwrap(), summary["height"].as_u64().unwrap()));
+    assert_eq!(
+        (w, h),
+        (
+            summary["width"].as_u64().unwrap(),
+            summary["height"].as_u64().unwrap()
+        )
+    );
     let layout = gestadapt::render::Layout::default();
     assert_eq!(w, 2 * layout.column_px() as u64);
     let mut frames = 0;

@@ -389,31 +389,14 @@ impl Extractor {
         };
         let sha256 = crate::build::recording::file_sha256(&path).map_err(io(&path))?;
         let (mut tensors, metadata) = params::load(&path)?;
-        let meta: Meta = metadata
-            .get(META_KEY)
-            .ok_or_else(|| invalid("not an FGD extractor (no `gestadapt` metadata)".into()))
-            .and_then(|text| {
-                serde_json::from_str(text).map_err(|e| invalid(format!("metadata: {e}")))
-            })?;
-        if meta.schema != SCHEMA_VERSION {
-            return Err(invalid(format!(
-                "schema {} (this gestadapt reads {SCHEMA_VERSION})",
-                meta.schema
-            )));
-        }
+        let meta: Meta = params::read_meta(&metadata, META_KEY, SCHEMA_VERSION, "an FGD extractor")
+            .map_err(invalid)?;
         meta.config.validate().map_err(|e| invalid(e.to_string()))?;
         let weights: HashMap<String, Tensor> = tensors
             .iter()
             .filter_map(|(k, t)| k.strip_prefix(WEIGHT).map(|n| (n.to_string(), t.clone())))
             .collect();
-        let mut vector = |name: &str| -> Result<Vec<f32>, FgdError> {
-            tensors
-                .remove(name)
-                .ok_or_else(|| invalid(format!("no `{name}`")))?
-                .to_dtype(DType::F32)
-                .and_then(|t| t.flatten_all()?.to_vec1::<f32>())
-                .map_err(|e| invalid(format!("`{name}`: {e}")))
-        };
+        let mut vector = |name: &str| params::take_vector(&mut tensors, name).map_err(invalid);
         let normaliser = Normaliser {
             mean: vector("normaliser/mean")?,
             std: vector("normaliser/std")?,

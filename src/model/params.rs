@@ -245,6 +245,37 @@ pub fn load(path: &Path) -> Result<Stored, ParamsError> {
     Ok((tensors, metadata))
 }
 
+/// The JSON metadata of a stored file under `key` ("gestadapt"), whose
+/// `schema` field must be `schema`; `what` names the kind of file in the
+/// message ("a gestadapt checkpoint").
+pub fn read_meta<T: serde::de::DeserializeOwned>(
+    metadata: &HashMap<String, String>,
+    key: &str,
+    schema: &str,
+    what: &str,
+) -> Result<T, String> {
+    let text = metadata
+        .get(key)
+        .ok_or_else(|| format!("not {what} (no `{key}` metadata)"))?;
+    let value: serde_json::Value =
+        serde_json::from_str(text).map_err(|e| format!("metadata: {e}"))?;
+    let found = value["schema"].as_str().unwrap_or("none");
+    if found != schema {
+        return Err(format!("schema {found} (this gestadapt reads {schema})"));
+    }
+    serde_json::from_value(value).map_err(|e| format!("metadata: {e}"))
+}
+
+/// The stored tensor `name`, taken out of `tensors`, as f32 values.
+pub fn take_vector(tensors: &mut HashMap<String, Tensor>, name: &str) -> Result<Vec<f32>, String> {
+    tensors
+        .remove(name)
+        .ok_or_else(|| format!("no `{name}`"))?
+        .to_dtype(DType::F32)
+        .and_then(|t| t.flatten_all()?.to_vec1::<f32>())
+        .map_err(|e| format!("`{name}`: {e}"))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -123,27 +123,15 @@ pub fn load(dir: &Path) -> Result<Loaded, CheckpointError> {
         message,
     };
     let (mut tensors, metadata) = params::load(&path)?;
-    let meta: Meta = metadata
-        .get(META_KEY)
-        .ok_or_else(|| invalid("not a gestadapt checkpoint (no `gestadapt` metadata)".into()))
-        .and_then(|text| {
-            serde_json::from_str(text).map_err(|e| invalid(format!("metadata: {e}")))
-        })?;
-    if meta.schema != SCHEMA_VERSION {
-        return Err(invalid(format!(
-            "schema {} (this gestadapt reads {SCHEMA_VERSION})",
-            meta.schema
-        )));
-    }
+    let meta: Meta = params::read_meta(
+        &metadata,
+        META_KEY,
+        SCHEMA_VERSION,
+        "a gestadapt checkpoint",
+    )
+    .map_err(invalid)?;
     meta.config.validate().map_err(|e| invalid(e.to_string()))?;
-    let mut vector = |name: &str| -> Result<Vec<f32>, CheckpointError> {
-        let t = tensors
-            .remove(name)
-            .ok_or_else(|| invalid(format!("no `{name}`")))?;
-        t.to_dtype(DType::F32)
-            .and_then(|t| t.flatten_all()?.to_vec1::<f32>())
-            .map_err(|e| invalid(format!("`{name}`: {e}")))
-    };
+    let mut vector = |name: &str| params::take_vector(&mut tensors, name).map_err(invalid);
     let normaliser = Normaliser {
         mean: vector("normaliser/mean")?,
         std: vector("normaliser/std")?,
