@@ -345,8 +345,7 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
             settings: gestadapt::sample::sampler::Settings {
                 method: gestadapt::sample::sampler::Method::Ddim { steps: 20 },
                 ..gestadapt::sample::sampler::Settings::paper(
-                    gestadapt::train::checkpoint::load(&train_dir)?
-                        .meta
+                    gestadapt::train::checkpoint::load_meta(&train_dir)?
                         .config
                         .diffusion
                         .steps,

@@ -94,9 +94,12 @@ pub fn options(args: &EvalArgs) -> anyhow::Result<EvalOptions> {
     for &g in &args.guidance {
         check_guidance(g)?;
     }
-    // Every checkpoint must share K for one sampler setting.
-    let first = checkpoint::load(&args.checkpoint[0])?;
-    let k = first.meta.config.diffusion.steps;
+    // Every checkpoint must share K for one sampler setting (evaluate
+    // checks the others); only the first one's metadata is read here.
+    let k = checkpoint::load_meta(&args.checkpoint[0])?
+        .config
+        .diffusion
+        .steps;
     let settings = sampler_settings(
         args.sampler,
         args.steps,

@@ -245,6 +245,40 @@ pub fn load(path: &Path) -> Result<Stored, ParamsError> {
     Ok((tensors, metadata))
 }
 
+/// Only the string metadata of a safetensors file, from its header: the
+/// tensors are not read (a `paper` checkpoint is ~400 MB).
+pub fn load_metadata(path: &Path) -> Result<HashMap<String, String>, ParamsError> {
+    use std::io::Read;
+    let io = |source| ParamsError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let format = |message: String| ParamsError::Format {
+        path: path.to_path_buf(),
+        message,
+    };
+    let mut file = std::fs::File::open(path).map_err(io)?;
+    let mut size = [0u8; 8];
+    file.read_exact(&mut size).map_err(io)?;
+    let size = u64::from_le_bytes(size);
+    let length = file.metadata().map_err(io)?.len();
+    if size > length.saturating_sub(8) || size > 100 << 20 {
+        return Err(format(format!(
+            "a header of {size} bytes in a {length}-byte file"
+        )));
+    }
+    let mut header = vec![0u8; size as usize];
+    file.read_exact(&mut header).map_err(io)?;
+    let header: serde_json::Value =
+        serde_json::from_slice(&header).map_err(|e| format(format!("header: {e}")))?;
+    Ok(match header.get("__metadata__") {
+        Some(m) => {
+            serde_json::from_value(m.clone()).map_err(|e| format(format!("metadata: {e}")))?
+        }
+        None => HashMap::new(),
+    })
+}
+
 /// The JSON metadata of a stored file under `key` ("gestadapt"), whose
 /// `schema` field must be `schema`; `what` names the kind of file in the
 /// message ("a gestadapt checkpoint").
@@ -296,6 +330,8 @@ mod tests {
         save(&path, &tensors, metadata.clone()).unwrap();
         let (read, meta) = load(&path).unwrap();
         assert_eq!(meta, metadata);
+        // The header alone gives the same metadata.
+        assert_eq!(load_metadata(&path).unwrap(), metadata);
         let mut again = Params::loaded(&path, read, DType::F32, &Device::Cpu);
         let a2 = again.get("a.w", &[3, 4], Init::Constant(0.0)).unwrap();
         let b2 = again.get("b", &[7], Init::Constant(0.0)).unwrap();

@@ -115,6 +115,23 @@ pub fn save(dir: &Path, state: &State) -> Result<(), CheckpointError> {
     Ok(())
 }
 
+/// Only the metadata of `dir/checkpoint.safetensors` (its configuration,
+/// step, corpora), without reading the weights.
+pub fn load_meta(dir: &Path) -> Result<Meta, CheckpointError> {
+    let path = dir.join(FILE);
+    let metadata = params::load_metadata(&path)?;
+    params::read_meta(
+        &metadata,
+        META_KEY,
+        SCHEMA_VERSION,
+        "a gestadapt checkpoint",
+    )
+    .map_err(|message| CheckpointError::Invalid {
+        path: path.clone(),
+        message,
+    })
+}
+
 /// Reads `dir/checkpoint.safetensors`.
 pub fn load(dir: &Path) -> Result<Loaded, CheckpointError> {
     let path = dir.join(FILE);
