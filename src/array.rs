@@ -7,7 +7,9 @@
 //! convert Fortran-ordered and big-endian sources on the way in, through
 //! [`Array::from_raw`], which checks the data length against the shape.
 //!
-//! [`ElementType`] is the closed set of numpy dtypes [`ArrayData`] can hold:
+//! [`ElementType`] is the closed set of numpy dtypes [`ArrayData`] can hold
+//! (half floats widened to f32; byte and unicode strings as numpy pads
+//! them, [`Array::strings`] giving their text):
 //! [`ElementType::parse`] reads numpy's byte-order character, type code and
 //! item size (`<`, `f`, `8` of `<f8`), and [`ElementType::descr`] writes the
 //! type string back (`<f8`, `|u1`, `|S4`), as `.npy` headers and error
@@ -31,6 +33,13 @@ pub enum ArrayData {
     Bytes {
         width: usize,
         data: Vec<u8>,
+    },
+    /// Fixed-width unicode strings (`<U9`): `width` UCS-4 code points per
+    /// element, NUL-padded, as numpy stores them (a code point may be one
+    /// that is no `char`, such as a lone surrogate).
+    Unicode {
+        width: usize,
+        data: Vec<u32>,
     },
 }
 
@@ -58,6 +67,12 @@ pub enum ElementType {
     Bool,
     /// `S<width>`: fixed-width byte strings, `width` bytes each.
     Bytes(usize),
+    /// `U<width>`: fixed-width UCS-4 strings, `width` code points (4 bytes
+    /// each) per element.
+    Unicode(usize),
+    /// `f2`: IEEE half floats, decoded (exactly) into [`ArrayData::F32`];
+    /// no [`ArrayData`] holds them as such.
+    F16,
 }
 
 /// Why a numpy type string names no [`ElementType`]. The text says what the
@@ -67,14 +82,12 @@ pub enum ElementType {
 pub enum UnsupportedElement {
     /// Byte order other than `<`, `>`, `|`, `=`.
     ByteOrder,
-    /// `f2`.
-    Float16,
     /// `S` or `a` followed by something other than a decimal width.
     ByteStringWidth,
     /// `O`: Python objects.
     Object,
-    /// `U`: UCS-4 text.
-    Unicode,
+    /// `U` followed by something other than a decimal width.
+    UnicodeWidth,
     /// `c`: complex numbers.
     Complex,
     /// `M`, `m`: datetimes and timedeltas.
@@ -90,10 +103,9 @@ impl UnsupportedElement {
     pub fn reason(self) -> &'static str {
         match self {
             UnsupportedElement::ByteOrder => "unknown byte order",
-            UnsupportedElement::Float16 => "float16 has no ArrayData variant",
             UnsupportedElement::ByteStringWidth => "byte-string width is not a number",
             UnsupportedElement::Object => "object arrays need pickle",
-            UnsupportedElement::Unicode => "unicode strings are not supported; store |S bytes",
+            UnsupportedElement::UnicodeWidth => "unicode width is not a number",
             UnsupportedElement::Complex => "complex numbers are not supported",
             UnsupportedElement::Datetime => "datetimes are not supported",
             UnsupportedElement::Void => "void/structured dtypes are not supported",
@@ -128,7 +140,7 @@ impl ElementType {
     /// whether its bytes are big-endian.
     ///
     /// Errors: [`UnsupportedElement`], naming what the type is when numpy
-    /// has it but [`ArrayData`] does not (`f2`, `O`, `U`, `c`, `M`, `V`).
+    /// has it but [`ArrayData`] does not (`O`, `c`, `M`, `V`).
     pub fn parse(
         order: char,
         code: char,
@@ -143,7 +155,7 @@ impl ElementType {
         let element = match (code, size) {
             ('f', "4") => ElementType::F32,
             ('f', "8") => ElementType::F64,
-            ('f', "2") => return Err(UnsupportedElement::Float16),
+            ('f', "2") => ElementType::F16,
             ('i', "1") => ElementType::I8,
             ('i', "2") => ElementType::I16,
             ('i', "4") => ElementType::I32,
@@ -158,7 +170,10 @@ impl ElementType {
                 Err(_) => return Err(UnsupportedElement::ByteStringWidth),
             },
             ('O', _) => return Err(UnsupportedElement::Object),
-            ('U', _) => return Err(UnsupportedElement::Unicode),
+            ('U', width) => match width.parse::<usize>() {
+                Ok(width) => ElementType::Unicode(width),
+                Err(_) => return Err(UnsupportedElement::UnicodeWidth),
+            },
             ('c', _) => return Err(UnsupportedElement::Complex),
             ('M' | 'm', _) => return Err(UnsupportedElement::Datetime),
             ('V', _) => return Err(UnsupportedElement::Void),
@@ -182,6 +197,7 @@ impl ElementType {
             ArrayData::U64(_) => ElementType::U64,
             ArrayData::Bool(_) => ElementType::Bool,
             ArrayData::Bytes { width, .. } => ElementType::Bytes(*width),
+            ArrayData::Unicode { width, .. } => ElementType::Unicode(*width),
         }
     }
 
@@ -189,10 +205,13 @@ impl ElementType {
     pub fn item_size(self) -> usize {
         match self {
             ElementType::I8 | ElementType::U8 | ElementType::Bool => 1,
-            ElementType::I16 | ElementType::U16 => 2,
+            ElementType::I16 | ElementType::U16 | ElementType::F16 => 2,
             ElementType::F32 | ElementType::I32 | ElementType::U32 => 4,
             ElementType::F64 | ElementType::I64 | ElementType::U64 => 8,
             ElementType::Bytes(width) => width,
+            // A width this large fails `data_bytes`' overflow check first
+            // wherever a shape is involved; saturate rather than wrap.
+            ElementType::Unicode(width) => width.saturating_mul(4),
         }
     }
 
@@ -202,20 +221,27 @@ impl ElementType {
     /// writes on a little-endian machine.
     pub fn descr(self, big_endian: bool) -> String {
         let code = match self {
-            ElementType::F32 | ElementType::F64 => 'f',
+            ElementType::F32 | ElementType::F64 | ElementType::F16 => 'f',
             ElementType::I8 | ElementType::I16 | ElementType::I32 | ElementType::I64 => 'i',
             ElementType::U8 | ElementType::U16 | ElementType::U32 | ElementType::U64 => 'u',
             ElementType::Bool => 'b',
             ElementType::Bytes(_) => 'S',
+            ElementType::Unicode(_) => 'U',
         };
-        let order = if self.item_size() == 1 || matches!(self, ElementType::Bytes(_)) {
+        let size = match self {
+            ElementType::Unicode(width) => width,
+            _ => self.item_size(),
+        };
+        let order = if matches!(self, ElementType::Bytes(_))
+            || (self.item_size() == 1 && !matches!(self, ElementType::Unicode(_)))
+        {
             '|'
         } else if big_endian {
             '>'
         } else {
             '<'
         };
-        format!("{order}{code}{}", self.item_size())
+        format!("{order}{code}{size}")
     }
 
     /// Bytes of data an array of this type and `shape` holds.
@@ -271,9 +297,39 @@ impl ElementType {
                 width,
                 data: raw.to_vec(),
             },
+            ElementType::Unicode(width) => ArrayData::Unicode {
+                width,
+                data: numbers(raw, big, u32::from_le_bytes, u32::from_be_bytes),
+            },
+            ElementType::F16 => ArrayData::F32(numbers(
+                raw,
+                big,
+                |b| f16_to_f32(u16::from_le_bytes(b)),
+                |b| f16_to_f32(u16::from_be_bytes(b)),
+            )),
         }
     }
 }
+
+/// An IEEE 754 binary16 value widened to f32, which holds every half
+/// exactly: subnormals become normal f32s, infinities and NaNs stay so.
+fn f16_to_f32(bits: u16) -> f32 {
+    let sign = u32::from(bits >> 15) << 31;
+    let exponent = u32::from((bits >> 10) & 0x1F);
+    let mantissa = u32::from(bits & 0x3FF);
+    let magnitude = match (exponent, mantissa) {
+        (0, 0) => 0,
+        // Subnormal: mantissa · 2^-24, exact in f32.
+        (0, m) => {
+            let value = (m as f32) * 2f32.powi(-24);
+            return if sign == 0 { value } else { -value };
+        }
+        (0x1F, m) => 0x7F80_0000 | (m << 13),
+        (e, m) => ((e + 127 - 15) << 23) | (m << 13),
+    };
+    f32::from_bits(sign | magnitude)
+}
+
 
 /// Decodes `N`-byte numbers; a trailing partial item cannot occur, as
 /// [`Array::from_raw`] checked the length.
@@ -399,6 +455,7 @@ impl Array {
             ArrayData::U64(_) => "uint64".into(),
             ArrayData::Bool(_) => "bool".into(),
             ArrayData::Bytes { width, .. } => format!("|S{width}"),
+            ArrayData::Unicode { width, .. } => format!("<U{width}"),
         }
     }
 
@@ -417,8 +474,41 @@ impl Array {
             ArrayData::U32(v) => v.iter().map(|x| f64::from(*x)).collect(),
             ArrayData::U64(v) => v.iter().map(|x| *x as f64).collect(),
             ArrayData::Bool(v) => v.iter().map(|x| f64::from(u8::from(*x))).collect(),
-            ArrayData::Bytes { .. } => return None,
+            ArrayData::Bytes { .. } | ArrayData::Unicode { .. } => return None,
         })
+    }
+
+    /// The elements as text, for byte (`S`) and unicode (`U`) strings;
+    /// `None` for other dtypes. numpy's rule applies: trailing NULs are
+    /// padding and dropped. Bytes are read as UTF-8, and bytes or code
+    /// points that are no text become U+FFFD.
+    pub fn strings(&self) -> Option<Vec<String>> {
+        match &self.data {
+            ArrayData::Bytes { width, data } => Some(if *width == 0 {
+                vec![String::new(); self.len()]
+            } else {
+                data.chunks(*width)
+                    .map(|item| {
+                        let end = item.iter().rposition(|&b| b != 0).map_or(0, |k| k + 1);
+                        String::from_utf8_lossy(&item[..end]).into_owned()
+                    })
+                    .collect()
+            }),
+            ArrayData::Unicode { width, data } => Some(if *width == 0 {
+                vec![String::new(); self.len()]
+            } else {
+                data.chunks(*width)
+                    .map(|item| {
+                        let end = item.iter().rposition(|&c| c != 0).map_or(0, |k| k + 1);
+                        item[..end]
+                            .iter()
+                            .map(|&c| char::from_u32(c).unwrap_or(char::REPLACEMENT_CHARACTER))
+                            .collect()
+                    })
+                    .collect()
+            }),
+            _ => None,
+        }
     }
 }
 
@@ -481,13 +571,9 @@ mod tests {
     #[test]
     fn unsupported_types_say_what_they_are() {
         let reason = |descr| parse(descr).unwrap_err().to_string();
-        assert_eq!(reason("<f2"), "float16 has no ArrayData variant");
         assert_eq!(reason("|Sx"), "byte-string width is not a number");
+        assert_eq!(reason("<U"), "unicode width is not a number");
         assert_eq!(reason("|O8"), "object arrays need pickle");
-        assert_eq!(
-            reason("<U4"),
-            "unicode strings are not supported; store |S bytes"
-        );
         assert_eq!(reason("<c8"), "complex numbers are not supported");
         assert_eq!(reason("<M8"), "datetimes are not supported");
         assert_eq!(reason("|V8"), "void/structured dtypes are not supported");
@@ -498,8 +584,8 @@ mod tests {
         assert_eq!(reason("<f08"), "unknown type code");
         assert_eq!(reason("!f8"), "unknown byte order");
         assert_eq!(
-            UnsupportedElement::Float16.reason(),
-            UnsupportedElement::Float16.to_string()
+            UnsupportedElement::Complex.reason(),
+            UnsupportedElement::Complex.to_string()
         );
     }
 
@@ -670,5 +756,86 @@ mod tests {
         );
         assert_eq!(ElementType::F64.data_bytes(&[]), Ok(8));
         assert_eq!(ElementType::I16.data_bytes(&[3, 0]), Ok(0));
+    }
+
+    #[test]
+    fn unicode_strings_decode_in_either_byte_order_and_strip_padding() {
+        // "smplx2020" in a <U9 and "neutral" padded to <U9: UCS-4 code
+        // points, little- then big-endian.
+        let ucs4 = |text: &str, width: usize, big: bool| -> Vec<u8> {
+            let mut points: Vec<u32> = text.chars().map(u32::from).collect();
+            points.resize(width, 0);
+            points
+                .iter()
+                .flat_map(|p| if big { p.to_be_bytes() } else { p.to_le_bytes() })
+                .collect()
+        };
+        for big in [false, true] {
+            let mut raw = ucs4("smplx2020", 9, big);
+            raw.extend(ucs4("neutral", 9, big));
+            let array = Array::from_raw(vec![2], ElementType::Unicode(9), big, false, &raw).unwrap();
+            assert_eq!(array.dtype_name(), "<U9");
+            assert_eq!(array.strings().unwrap(), ["smplx2020", "neutral"]);
+            assert_eq!(array.to_f64(), None);
+        }
+        assert_eq!(parse("<U9"), Ok((ElementType::Unicode(9), false)));
+        assert_eq!(parse(">U7"), Ok((ElementType::Unicode(7), true)));
+        assert_eq!(ElementType::Unicode(9).item_size(), 36);
+        assert_eq!(ElementType::Unicode(9).descr(false), "<U9");
+        assert_eq!(ElementType::Unicode(9).descr(true), ">U9");
+        // Zero width: no bytes, one empty string per element.
+        let empty = Array::from_raw(vec![3], ElementType::Unicode(0), false, false, &[]).unwrap();
+        assert_eq!(empty.strings().unwrap(), ["", "", ""]);
+        // A lone surrogate and a value past U+10FFFF are no `char`.
+        let bad = Array {
+            shape: vec![],
+            data: ArrayData::Unicode {
+                width: 3,
+                data: vec![0x41, 0xD800, 0x11_0000],
+            },
+        };
+        assert_eq!(bad.strings().unwrap(), ["A\u{FFFD}\u{FFFD}"]);
+        // Byte strings: inner NULs stay, trailing ones go; bad UTF-8 is U+FFFD.
+        let bytes = Array {
+            shape: vec![2],
+            data: ArrayData::Bytes {
+                width: 4,
+                data: b"a\0b\0\xffx\0\0".to_vec(),
+            },
+        };
+        assert_eq!(bytes.strings().unwrap(), ["a\0b", "\u{FFFD}x"]);
+        assert_eq!(Array { shape: vec![], data: ArrayData::F32(vec![1.0]) }.strings(), None);
+    }
+
+    #[test]
+    fn half_floats_widen_exactly() {
+        // 0x3C00 = 1, 0xC000 = -2, 0x7BFF = 65504 (largest), 0x0001 =
+        // 2^-24 (smallest subnormal), 0x8000 = -0, 0x7C00 = inf, 0x3555 =
+        // 0.333251953125 (1 + 341/1024) / 4.
+        let bits: [u16; 7] = [0x3C00, 0xC000, 0x7BFF, 0x0001, 0x8000, 0x7C00, 0x3555];
+        let raw: Vec<u8> = bits.iter().flat_map(|b| b.to_le_bytes()).collect();
+        let (element, big) = parse("<f2").unwrap();
+        assert_eq!(element.item_size(), 2);
+        assert_eq!(element.descr(false), "<f2");
+        let array = Array::from_raw(vec![7], element, big, false, &raw).unwrap();
+        let ArrayData::F32(values) = &array.data else {
+            panic!("half floats decode to f32: {:?}", array.data);
+        };
+        assert_eq!(
+            &values[..3],
+            &[1.0, -2.0, 65504.0],
+        );
+        assert_eq!(values[3], 2f32.powi(-24));
+        assert!(values[4] == 0.0 && values[4].is_sign_negative());
+        assert_eq!(values[5], f32::INFINITY);
+        assert_eq!(values[6], 0.333_251_95);
+        let be: Vec<u8> = bits.iter().flat_map(|b| b.to_be_bytes()).collect();
+        assert_eq!(
+            Array::from_raw(vec![7], element, true, false, &be).unwrap(),
+            array
+        );
+        // NaN stays NaN.
+        let nan = Array::from_raw(vec![], element, false, false, &0x7E00u16.to_le_bytes()).unwrap();
+        assert!(matches!(&nan.data, ArrayData::F32(v) if v[0].is_nan()));
     }
 }

@@ -6,14 +6,17 @@
 //! its `descr` string, data length) and the zip container; the element types,
 //! byte swapping and Fortran-to-C reordering are `crate::array`'s
 //! ([`ElementType`], [`Array::from_raw`]), shared with the pickle reader.
-//! Supported dtypes are those of [`ArrayData`]: `f4`, `f8`, `i1`–`i8`,
-//! `u1`–`u8`, `b1` and `S<n>` byte strings, little- or big-endian;
-//! Fortran-ordered data is reordered to C order on the way in. Object (`|O`,
-//! pickled), unicode (`<U`), float16, complex, datetime and structured dtypes
-//! are rejected by name.
+//! Supported dtypes are those of [`ArrayData`]: `f2` (widened to f32), `f4`,
+//! `f8`, `i1`–`i8`, `u1`–`u8`, `b1`, `S<n>` byte strings and `U<n>` unicode
+//! strings (BEAT2's `model` and `gender` are `<U9` and `<U7` scalars), little-
+//! or big-endian; Fortran-ordered data is reordered to C order on the way in.
+//! Object (`|O`, pickled), complex, datetime and structured dtypes are
+//! rejected by name, when that entry is read.
 //!
 //! Reading is lazy per entry ([`NpzReader::read`]): a caller that needs three
-//! keys of the SMPL-X model file never decodes its 120 MB `posedirs`. Writing
+//! keys of the SMPL-X model file never decodes its 120 MB `posedirs`, and an
+//! entry nobody asks for (an object array, an unknown dtype) never stops a
+//! load. [`NpzReader::header`] reads an entry's dtype and shape alone. Writing
 //! streams one entry at a time into a temporary file beside the target, which
 //! [`NpzWriter::finish`] renames into place, so a killed writer leaves no
 //! half-written archive.
@@ -151,10 +154,13 @@ fn parse_descr(descr: &str) -> Result<(ElementType, bool), NpyError> {
 // ---------------------------------------------------------------------------
 // header
 
-struct Header {
-    descr: String,
-    fortran_order: bool,
-    shape: Vec<usize>,
+/// A `.npy` header: the dtype as numpy spells it, the layout and the shape.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct NpyHeader {
+    /// numpy's type string, e.g. `<f8`, `<U9`, `|O`.
+    pub descr: String,
+    pub fortran_order: bool,
+    pub shape: Vec<usize>,
 }
 
 /// A cursor over the header's Python dict literal. numpy writes it with
@@ -255,7 +261,7 @@ impl Literal<'_> {
     }
 }
 
-fn parse_header(text: &str) -> Result<Header, String> {
+fn parse_header(text: &str) -> Result<NpyHeader, String> {
     let mut cursor = Literal {
         text: text.as_bytes(),
         at: 0,
@@ -282,7 +288,7 @@ fn parse_header(text: &str) -> Result<Header, String> {
         }
     }
     match (descr, fortran_order, shape) {
-        (Some(descr), Some(fortran_order), Some(shape)) => Ok(Header {
+        (Some(descr), Some(fortran_order), Some(shape)) => Ok(NpyHeader {
             descr,
             fortran_order,
             shape,
@@ -300,6 +306,16 @@ fn parse_header(text: &str) -> Result<Header, String> {
 /// Errors: [`NpyError`] for a bad magic, version, header or dtype, data of
 /// the wrong length, or a read failure.
 pub fn read_npy<R: Read>(reader: &mut R) -> Result<Array, NpyError> {
+    let header = read_npy_header(reader)?;
+    read_npy_data(reader, header)
+}
+
+/// Reads the magic, version and header dict of a `.npy`, leaving `reader`
+/// at the start of the data.
+///
+/// Errors: [`NpyError`] for a bad magic, version or header, or a read
+/// failure.
+pub fn read_npy_header<R: Read>(reader: &mut R) -> Result<NpyHeader, NpyError> {
     let mut preamble = [0u8; 8];
     let got = read_up_to(reader, &mut preamble)?;
     if got < 8 || &preamble[..6] != MAGIC {
@@ -332,10 +348,14 @@ pub fn read_npy<R: Read>(reader: &mut R) -> Result<Array, NpyError> {
     // Version 1.0 and 2.0 headers are latin-1, 3.0 UTF-8; numpy only writes
     // ASCII in either, so a lossy decode only matters for the error text.
     let header_text = String::from_utf8_lossy(&header_bytes).into_owned();
-    let header = parse_header(&header_text).map_err(|reason| NpyError::Header {
+    parse_header(&header_text).map_err(|reason| NpyError::Header {
         header: header_text.trim_end().to_string(),
         reason,
-    })?;
+    })
+}
+
+/// Decodes the data that follows `header`.
+fn read_npy_data<R: Read>(reader: &mut R, header: NpyHeader) -> Result<Array, NpyError> {
     let (element, big_endian) = parse_descr(&header.descr)?;
     let expected = element
         .data_bytes(&header.shape)
@@ -516,6 +536,34 @@ impl NpzReader {
         self.read_at(position)
     }
 
+    /// Reads the dtype and shape of the array `name` without its data: the
+    /// zip entry is read only as far as the `.npy` header.
+    ///
+    /// Errors: as [`NpzReader::read`], for the header alone.
+    pub fn header(&mut self, name: &str) -> Result<NpyHeader, NpzError> {
+        let Some(position) = self.names.iter().position(|n| n == name) else {
+            return Err(NpzError::Missing {
+                path: self.path.clone(),
+                entry: name.to_string(),
+                available: self.names.clone(),
+            });
+        };
+        let name = &self.names[position];
+        let mut entry = self
+            .archive
+            .by_index(self.indices[position])
+            .map_err(|source| NpzError::ZipEntry {
+                path: self.path.clone(),
+                entry: name.clone(),
+                source,
+            })?;
+        read_npy_header(&mut entry).map_err(|kind| NpzError::Entry {
+            path: self.path.clone(),
+            entry: name.clone(),
+            kind,
+        })
+    }
+
     fn read_at(&mut self, position: usize) -> Result<Array, NpzError> {
         let name = &self.names[position];
         let mut entry = self
@@ -550,8 +598,8 @@ pub fn read_npz(path: impl AsRef<Path>) -> Result<Vec<(String, Array)>, NpzError
 // ---------------------------------------------------------------------------
 // writing
 
-/// The number of elements in numeric or boolean data (`None` for byte
-/// strings, whose count depends on the width).
+/// The number of elements in numeric or boolean data (`None` for byte and
+/// unicode strings, whose count depends on the width).
 fn element_count(data: &ArrayData) -> Option<usize> {
     Some(match data {
         ArrayData::F32(v) => v.len(),
@@ -565,7 +613,7 @@ fn element_count(data: &ArrayData) -> Option<usize> {
         ArrayData::U32(v) => v.len(),
         ArrayData::U64(v) => v.len(),
         ArrayData::Bool(v) => v.len(),
-        ArrayData::Bytes { .. } => return None,
+        ArrayData::Bytes { .. } | ArrayData::Unicode { .. } => return None,
     })
 }
 
@@ -652,6 +700,7 @@ pub fn write_npy<W: Write>(writer: &mut W, array: &Array) -> Result<(), NpyError
         ArrayData::U64(v) => write_le(writer, v, u64::to_le_bytes)?,
         ArrayData::Bool(v) => write_le(writer, v, |b| [u8::from(b)])?,
         ArrayData::Bytes { data, .. } => writer.write_all(data)?,
+        ArrayData::Unicode { data, .. } => write_le(writer, data, u32::to_le_bytes)?,
     }
     Ok(())
 }
@@ -674,6 +723,17 @@ fn check_consistent(array: &Array) -> Result<(), NpyError> {
                     dtype: ElementType::Bytes(*width).descr(false),
                     expected: needed as u64,
                     found: data.len() as u64,
+                });
+            }
+        }
+        (ArrayData::Unicode { width, data }, _) => {
+            let needed = expected.checked_mul(*width).ok_or_else(overflow)?;
+            if data.len() != needed {
+                return Err(NpyError::DataLength {
+                    shape: array.shape.clone(),
+                    dtype: ElementType::Unicode(*width).descr(false),
+                    expected: needed as u64 * 4,
+                    found: data.len() as u64 * 4,
                 });
             }
         }
@@ -1244,14 +1304,37 @@ for k, v in arrays.items():
                 "{'descr': '<U4', 'fortran_order': False, 'shape': (), }",
                 &[]
             )),
-            "unsupported dtype '<U4': unicode strings are not supported; store |S bytes"
+            "shape [] of <U4 needs 16 data bytes, found 0"
         );
         assert_eq!(
             npy_error(&npy_bytes(
-                "{'descr': '<f2', 'fortran_order': False, 'shape': (), }",
+                "{'descr': '<c16', 'fortran_order': False, 'shape': (), }",
                 &[]
             )),
-            "unsupported dtype '<f2': float16 has no ArrayData variant"
+            "unsupported dtype '<c16': complex numbers are not supported"
+        );
+        assert_eq!(
+            npy_error(&npy_bytes(
+                "{'descr': '<M8[ns]', 'fortran_order': False, 'shape': (), }",
+                &[]
+            )),
+            "unsupported dtype '<M8[ns]': datetimes are not supported"
+        );
+        // A unicode width whose byte size overflows is refused before any
+        // allocation, naming the shape.
+        assert_eq!(
+            npy_error(&npy_bytes(
+                "{'descr': '<U4611686018427387904', 'fortran_order': False, 'shape': (2,), }",
+                &[]
+            )),
+            "shape [2] overflows the address space"
+        );
+        assert_eq!(
+            npy_error(&npy_bytes(
+                "{'descr': '<U1099511627776', 'fortran_order': False, 'shape': (), }",
+                b"abcd"
+            )),
+            "shape [] of <U1099511627776 needs 4398046511104 data bytes, found 4"
         );
         assert_eq!(
             npy_error(&npy_bytes("{'descr': '<f8', 'shape': (), }", &[])),
@@ -1433,5 +1516,156 @@ for k, v in arrays.items():
             files.push(std::fs::read(&path).unwrap());
         }
         assert_eq!(files[0], files[1]);
+    }
+
+    /// Issue 17: BEAT2's archives hold `model` (`<U9`) and `gender` (`<U7`)
+    /// beside the arrays; an object member (`|O`, pickled) is refused only
+    /// when read, and its header alone is readable without its data.
+    #[test]
+    fn string_members_decode_and_an_object_member_stops_nothing_else() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("beat2_like.npz");
+        let ucs4 = |text: &str, width: usize, big: bool| -> Vec<u8> {
+            let mut points: Vec<u32> = text.chars().map(u32::from).collect();
+            points.resize(width, 0);
+            points
+                .iter()
+                .flat_map(|p| if big { p.to_be_bytes() } else { p.to_le_bytes() })
+                .collect()
+        };
+        let half: Vec<u8> = [0x3C00u16, 0xB800].iter().flat_map(|b| b.to_le_bytes()).collect();
+        let members: Vec<(&str, Vec<u8>)> = vec![
+            (
+                "model",
+                npy_bytes(
+                    "{'descr': '<U9', 'fortran_order': False, 'shape': (), }",
+                    &ucs4("smplx2020", 9, false),
+                ),
+            ),
+            (
+                "gender",
+                npy_bytes(
+                    "{'descr': '>U7', 'fortran_order': False, 'shape': (), }",
+                    &ucs4("neutral", 7, true),
+                ),
+            ),
+            (
+                "empty_text",
+                npy_bytes("{'descr': '<U0', 'fortran_order': False, 'shape': (2,), }", &[]),
+            ),
+            (
+                "speaker",
+                npy_bytes("{'descr': '|S4', 'fortran_order': False, 'shape': (), }", b"seth"),
+            ),
+            (
+                "flags",
+                npy_bytes("{'descr': '|b1', 'fortran_order': False, 'shape': (3,), }", &[1, 0, 7]),
+            ),
+            (
+                "half",
+                npy_bytes("{'descr': '<f2', 'fortran_order': False, 'shape': (2,), }", &half),
+            ),
+            (
+                // A pickled list: 600 bytes the header does not describe.
+                "meta",
+                npy_bytes(
+                    "{'descr': '|O', 'fortran_order': False, 'shape': (1,), }",
+                    &[0x80; 600],
+                ),
+            ),
+            (
+                "poses",
+                npy_bytes(
+                    "{'descr': '<f8', 'fortran_order': False, 'shape': (1, 2), }",
+                    &[1.5f64.to_le_bytes(), (-0.25f64).to_le_bytes()].concat(),
+                ),
+            ),
+        ];
+        {
+            let mut zip = ZipWriter::new(File::create(&path).unwrap());
+            let options =
+                SimpleFileOptions::default().compression_method(CompressionMethod::Deflated);
+            for (name, bytes) in &members {
+                zip.start_file(format!("{name}.npy"), options).unwrap();
+                zip.write_all(bytes).unwrap();
+            }
+            zip.finish().unwrap();
+        }
+        let mut reader = NpzReader::open(&path).unwrap();
+        let text = |reader: &mut NpzReader, name: &str| reader.read(name).unwrap().strings().unwrap();
+        assert_eq!(text(&mut reader, "model"), ["smplx2020"]);
+        assert_eq!(text(&mut reader, "gender"), ["neutral"]);
+        assert_eq!(text(&mut reader, "empty_text"), ["", ""]);
+        assert_eq!(text(&mut reader, "speaker"), ["seth"]);
+        assert_eq!(
+            reader.read("flags").unwrap().data,
+            ArrayData::Bool(vec![true, false, true])
+        );
+        assert_eq!(reader.read("half").unwrap().data, ArrayData::F32(vec![1.0, -0.5]));
+        assert_eq!(
+            reader.read("meta").unwrap_err().to_string(),
+            format!(
+                "{}: entry \"meta\": unsupported dtype '|O': object arrays need pickle",
+                path.display()
+            )
+        );
+        // The object member's header reads; so does everything after it.
+        assert_eq!(
+            reader.header("meta").unwrap(),
+            NpyHeader {
+                descr: "|O".into(),
+                fortran_order: false,
+                shape: vec![1]
+            }
+        );
+        assert_eq!(reader.header("model").unwrap().descr, "<U9");
+        assert_eq!(
+            reader.read("poses").unwrap(),
+            f64s(&[1, 2], vec![1.5, -0.25])
+        );
+        assert_eq!(
+            reader.header("nope").unwrap_err().to_string(),
+            format!(
+                "{}: no entry \"nope\" (entries: model, gender, empty_text, speaker, flags, half, meta, poses)",
+                path.display()
+            )
+        );
+    }
+
+    #[test]
+    fn unicode_arrays_round_trip_through_our_writer() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("text.npz");
+        let mut points: Vec<u32> = "neutral".chars().map(u32::from).collect();
+        points.extend([u32::from('é'), 0, 0, 0, 0, 0, 0]);
+        let names = Array {
+            shape: vec![2],
+            data: ArrayData::Unicode {
+                width: 7,
+                data: points,
+            },
+        };
+        write_npz(&path, &[("names", &names)], Compression::Stored).unwrap();
+        let back = NpzReader::open(&path).unwrap().read("names").unwrap();
+        assert_eq!(back, names);
+        assert_eq!(back.strings().unwrap(), ["neutral", "é"]);
+        // The header is numpy's: `<U7`, 2 × 7 × 4 = 56 data bytes.
+        let mut bytes = Vec::new();
+        write_npy(&mut bytes, &names).unwrap();
+        let header = read_npy_header(&mut bytes.as_slice()).unwrap();
+        assert_eq!(header.descr, "<U7");
+        assert_eq!(bytes.len() - header_block(ElementType::Unicode(7), &[2]).len(), 56);
+        let short = Array {
+            shape: vec![2],
+            data: ArrayData::Unicode {
+                width: 7,
+                data: vec![0; 13],
+            },
+        };
+        let mut sink = Vec::new();
+        assert_eq!(
+            write_npy(&mut sink, &short).unwrap_err().to_string(),
+            "shape [2] of <U7 needs 56 data bytes, found 52"
+        );
     }
 }

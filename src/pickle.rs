@@ -1210,6 +1210,9 @@ fn parse_dtype(dtype: &Dtype) -> Result<(ElementType, bool), E> {
         // numpy pickles byte strings as `S<n>` with n > 0, never the `a`
         // alias or zero width.
         Ok((ElementType::Bytes(_), _)) if code != 'S' || size == 0 => Err(unsupported()),
+        // numpy pickles `U` with the item size in bytes, and `f2` has not
+        // been seen in a corpus pickle: neither is read here.
+        Ok((ElementType::Unicode(_) | ElementType::F16, _)) => Err(unsupported()),
         Ok(parsed) => Ok(parsed),
         Err(_) => Err(unsupported()),
     }
@@ -1344,6 +1347,7 @@ fn payload_bytes(obj: &Obj) -> u64 {
                 ArrayData::U64(v) => v.len() * 8,
                 ArrayData::Bool(v) => v.len(),
                 ArrayData::Bytes { data, .. } => data.len(),
+                ArrayData::Unicode { data, .. } => data.len() * 4,
             };
             items + a.shape.len() * std::mem::size_of::<usize>()
         }
@@ -1382,6 +1386,9 @@ pub enum PickleWriteErrorKind {
     /// `|S0`: numpy makes no arrays of zero-width strings.
     #[error("zero-width byte strings (|S0) are not a numpy array dtype")]
     ZeroWidthBytes,
+    /// A `U` array: the writer has no unicode dtype (store text as a `str`).
+    #[error("unicode arrays (<U) are not written; store the text as a str")]
+    Unicode,
     /// More than [`MAX_DEPTH`] containers nested, which [`parse`] refuses.
     #[error("nesting deeper than {0} levels")]
     TooDeep(usize),
@@ -1859,6 +1866,9 @@ impl<'v> Writer<'v> {
         if element == ElementType::Bytes(0) {
             return Err(W::ZeroWidthBytes);
         }
+        if let ElementType::Unicode(_) = element {
+            return Err(W::Unicode);
+        }
         let overflow = || W::ShapeOverflow(array.shape.clone());
         // numpy's own check on load: itemsize times each dimension in turn
         // must stay within npy_intp.
@@ -1945,6 +1955,7 @@ fn data_len(data: &ArrayData) -> usize {
     let item = ElementType::of(data).item_size();
     match data {
         ArrayData::Bytes { data, .. } => data.len(),
+        ArrayData::Unicode { data, .. } => data.len() * 4,
         ArrayData::F32(v) => v.len() * item,
         ArrayData::F64(v) => v.len() * item,
         ArrayData::I8(v) => v.len() * item,
@@ -1967,6 +1978,7 @@ fn le_data(data: &ArrayData) -> Cow<'_, [u8]> {
     match data {
         ArrayData::U8(v) => Cow::Borrowed(v),
         ArrayData::Bytes { data, .. } => Cow::Borrowed(data),
+        ArrayData::Unicode { data, .. } => flat(data, |x| x.to_le_bytes()),
         ArrayData::I8(v) => Cow::Owned(v.iter().map(|&x| x as u8).collect()),
         ArrayData::Bool(v) => Cow::Owned(v.iter().map(|&b| u8::from(b)).collect()),
         ArrayData::F32(v) => flat(v, |x| x.to_le_bytes()),
@@ -3056,6 +3068,7 @@ mod tests {
             ArrayData::U64(v) => flat(v, |x| x.to_le_bytes()),
             ArrayData::Bool(v) => v.iter().map(|&b| u8::from(b)).collect(),
             ArrayData::Bytes { data, .. } => data.clone(),
+            ArrayData::Unicode { data, .. } => flat(data, |x| x.to_le_bytes()),
         }
     }
 
