@@ -118,14 +118,50 @@ impl Header {
 /// Deepest joint nesting accepted; real skeletons nest under 30.
 const MAX_DEPTH: usize = 256;
 
+/// A hierarchy keyword, matched without regard to case: real exporters write
+/// `End Site` (Blender, BEAT, ZEGGS) and `End site` (Trinity, GENEA 2020),
+/// and readers such as pymo compare only the first word of it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Keyword {
+    Root,
+    Joint,
+    Offset,
+    Channels,
+    End,
+    Motion,
+    Open,
+    Close,
+}
+
+fn keyword(token: &str) -> Option<Keyword> {
+    const WORDS: [(&str, Keyword); 8] = [
+        ("ROOT", Keyword::Root),
+        ("JOINT", Keyword::Joint),
+        ("OFFSET", Keyword::Offset),
+        ("CHANNELS", Keyword::Channels),
+        ("End", Keyword::End),
+        ("MOTION", Keyword::Motion),
+        ("{", Keyword::Open),
+        ("}", Keyword::Close),
+    ];
+    WORDS
+        .iter()
+        .find(|(word, _)| word.eq_ignore_ascii_case(token))
+        .map(|(_, k)| *k)
+}
+
 /// Parses the header from `(line number, line)` pairs, stopping after the
 /// `Frame Time:` line. `Err((line, error))` names the offending line.
+///
+/// Keywords match in any case; a joint's `{` may end its `ROOT`/`JOINT`
+/// line; a file may hold several `ROOT` hierarchies (each joint's columns
+/// follow file order, as the format defines).
 pub(super) fn parse_header<'a, I: Iterator<Item = (u64, &'a str)>>(
     lines: &'a mut I,
 ) -> Result<Header, (u64, ParseError)> {
     let mut tokens = Tokens::new(lines);
     let (line, first) = tokens.next_or("hierarchy")?;
-    if first != "HIERARCHY" {
+    if !first.eq_ignore_ascii_case("HIERARCHY") {
         return Err((line, unexpected("HIERARCHY", first)));
     }
     let mut joints: Vec<Joint> = Vec::new();
@@ -134,22 +170,33 @@ pub(super) fn parse_header<'a, I: Iterator<Item = (u64, &'a str)>>(
     let mut open: Vec<usize> = Vec::new();
     let motion_line = loop {
         let (line, token) = tokens.next_or("hierarchy")?;
-        match token {
-            "ROOT" | "JOINT" => {
-                if (token == "ROOT") != open.is_empty() {
+        match keyword(token) {
+            Some(kind @ (Keyword::Root | Keyword::Joint)) => {
+                if (kind == Keyword::Root) != open.is_empty() {
                     let expected = if open.is_empty() { "ROOT" } else { "JOINT" };
                     return Err((line, unexpected(expected, token)));
                 }
-                let name = tokens.rest_of_line(line).ok_or((
-                    line,
-                    ParseError::Truncated {
-                        section: "hierarchy",
-                    },
-                ))?;
+                let mut words = tokens.rest_of_line_tokens(line);
+                // `ROOT Hips {`: the brace on the name's line.
+                let brace_on_line = words.last() == Some(&"{");
+                if brace_on_line {
+                    words.pop();
+                }
+                if words.is_empty() {
+                    return Err((
+                        line,
+                        ParseError::Truncated {
+                            section: "hierarchy",
+                        },
+                    ));
+                }
+                let name = words.join(" ");
                 if joints.iter().any(|j| !j.is_end_site && j.name == name) {
                     return Err((line, ParseError::DuplicateJoint(name)));
                 }
-                tokens.expect("{")?;
+                if !brace_on_line {
+                    tokens.expect("{")?;
+                }
                 if open.len() >= MAX_DEPTH {
                     return Err((line, ParseError::TooDeep { max: MAX_DEPTH }));
                 }
@@ -163,11 +210,11 @@ pub(super) fn parse_header<'a, I: Iterator<Item = (u64, &'a str)>>(
                 });
                 open.push(joints.len() - 1);
             }
-            "OFFSET" if !open.is_empty() => {
+            Some(Keyword::Offset) if !open.is_empty() => {
                 let joint = *open.last().expect("checked non-empty");
                 joints[joint].offset = tokens.vector3()?;
             }
-            "CHANNELS" if !open.is_empty() => {
+            Some(Keyword::Channels) if !open.is_empty() => {
                 let joint = *open.last().expect("checked non-empty");
                 let (count_line, count) = tokens.next_or("hierarchy")?;
                 let declared: usize = count.parse().map_err(|_| {
@@ -200,7 +247,7 @@ pub(super) fn parse_header<'a, I: Iterator<Item = (u64, &'a str)>>(
                 channel_count += channels.len();
                 joints[joint].channels = channels;
             }
-            "End" if !open.is_empty() => {
+            Some(Keyword::End) if !open.is_empty() => {
                 tokens.expect("Site")?;
                 tokens.expect("{")?;
                 tokens.expect("OFFSET")?;
@@ -216,17 +263,17 @@ pub(super) fn parse_header<'a, I: Iterator<Item = (u64, &'a str)>>(
                     is_end_site: true,
                 });
             }
-            "}" if !open.is_empty() => {
+            Some(Keyword::Close) if !open.is_empty() => {
                 open.pop();
             }
-            "MOTION" if open.is_empty() && !joints.is_empty() => break line,
-            other => {
+            Some(Keyword::Motion) if open.is_empty() && !joints.is_empty() => break line,
+            _ => {
                 let expected = if open.is_empty() {
                     "ROOT or MOTION"
                 } else {
                     "OFFSET, CHANNELS, JOINT, End Site or }"
                 };
-                return Err((line, unexpected(expected, other)));
+                return Err((line, unexpected(expected, token)));
             }
         }
     };
@@ -285,7 +332,7 @@ impl<'a, I: Iterator<Item = (u64, &'a str)>> Tokens<'a, I> {
 
     fn expect(&mut self, expected: &str) -> Result<(), (u64, ParseError)> {
         let (line, token) = self.next_or("hierarchy")?;
-        if token == expected {
+        if token.eq_ignore_ascii_case(expected) {
             Ok(())
         } else {
             Err((line, unexpected(expected, token)))
@@ -298,12 +345,6 @@ impl<'a, I: Iterator<Item = (u64, &'a str)>> Tokens<'a, I> {
             return Vec::new();
         }
         self.pending.by_ref().collect()
-    }
-
-    /// The remaining tokens of the current line joined by one space: a name.
-    fn rest_of_line(&mut self, line: u64) -> Option<String> {
-        let tokens = self.rest_of_line_tokens(line);
-        (!tokens.is_empty()).then(|| tokens.join(" "))
     }
 
     fn number(&mut self) -> Result<f64, (u64, ParseError)> {
@@ -323,45 +364,61 @@ impl<'a, I: Iterator<Item = (u64, &'a str)>> Tokens<'a, I> {
         Ok([self.number()?, self.number()?, self.number()?])
     }
 
-    /// `Frames: N` then `Frame Time: T`, tolerating `Frames:N` and `N.0`.
+    /// `Frames: N` then `Frame Time: T`. The labels match in any case
+    /// (`Frame time:` occurs), with the colon glued to the label or the
+    /// number, on its own, or left out (pymo drops colons altogether), and
+    /// any blanks between; the count may be written `N.0`.
     fn motion_preamble(&mut self) -> Result<(Option<f64>, Option<f64>), (u64, ParseError)> {
-        let frames = self.labelled_number(&["Frames:"])?;
-        let frame_time = self.labelled_number(&["Frame", "Time:"])?;
+        let frames = self.labelled_number(&["Frames"])?;
+        let frame_time = self.labelled_number(&["Frame", "Time"])?;
         Ok((Some(frames), Some(frame_time)))
     }
 
     fn labelled_number(&mut self, label: &[&str]) -> Result<f64, (u64, ParseError)> {
-        let joined = label.join(" ");
-        let (line, mut token) = self.next().ok_or((
+        let joined = format!("{}:", label.join(" "));
+        let (line, first) = self.next().ok_or((
             self.line,
             ParseError::Truncated {
                 section: "MOTION preamble",
             },
         ))?;
-        for (k, part) in label.iter().enumerate() {
-            let last = k + 1 == label.len();
-            if last && token.len() > part.len() && token.starts_with(part) {
-                // `Frames:7669`: the number is glued to the label.
-                token = &token[part.len()..];
-                return parse_f64(token.as_bytes()).ok_or((
-                    line,
-                    ParseError::BadNumber {
-                        token: token.into(),
-                    },
-                ));
+        let mut words = vec![first];
+        words.extend(self.rest_of_line_tokens(line));
+        // Split `Frames:7669` and `Frames :` alike into words and colons.
+        let mut parts: Vec<&str> = Vec::new();
+        for word in words {
+            let mut rest = word;
+            while let Some(at) = rest.find(':') {
+                if at > 0 {
+                    parts.push(&rest[..at]);
+                }
+                parts.push(":");
+                rest = &rest[at + 1..];
             }
-            if token != *part {
-                return Err((line, unexpected(&joined, token)));
+            if !rest.is_empty() {
+                parts.push(rest);
             }
-            token = match self.next() {
-                Some((l, t)) if l == line => t,
-                _ => return Err((line, unexpected(&format!("a number after {joined}"), ""))),
-            };
         }
-        parse_f64(token.as_bytes()).ok_or((
+        let mut parts = parts.into_iter().peekable();
+        for part in label {
+            match parts.next() {
+                Some(word) if word.eq_ignore_ascii_case(part) => {}
+                found => return Err((line, unexpected(&joined, found.unwrap_or(first)))),
+            }
+        }
+        if parts.peek() == Some(&":") {
+            parts.next();
+        }
+        let Some(number) = parts.next() else {
+            return Err((line, unexpected(&format!("a number after {joined}"), "")));
+        };
+        if let Some(extra) = parts.next() {
+            return Err((line, unexpected("the end of the line", extra)));
+        }
+        parse_f64(number.as_bytes()).ok_or((
             line,
             ParseError::BadNumber {
-                token: token.into(),
+                token: number.into(),
             },
         ))
     }

@@ -2,9 +2,14 @@
 //! the motion lines, and the channel → pose → world-position kinematics.
 //!
 //! The reader trusts the data lines over the header's `Frames:` count (derived
-//! copies of BEAT keep a 120 fps header over 15 fps data), accepts `Frames:
-//! N.0`, CRLF, tabs and trailing blanks, and reports every malformed input as
-//! a [`BvhError`] naming the file and line.
+//! copies of BEAT keep a 120 fps header over 15 fps data) and accepts what
+//! real exporters write: keywords in any case (`End site` in Trinity and
+//! GENEA 2020, `End Site` in BEAT, ZEGGS and Blender), `Frames: N.0`,
+//! `Frame time:` and labels with the colon glued, spaced or left out (pymo
+//! ignores colons), `\n`, `\r\n` or lone `\r` line ends, tabs, blank lines,
+//! trailing blanks, a byte-order mark, no newline at the end, a `{` on the
+//! joint's line, several `ROOT`s, and Latin-1 names. Every malformed input
+//! is a [`BvhError`] naming the file and line.
 
 mod header;
 mod motion;
