@@ -153,7 +153,7 @@ fn train_fgd_args(out: &Path) -> Vec<&str> {
 }
 
 /// An FGD extractor trained briefly on the train tests' build, once.
-fn extractor() -> &'static Path {
+pub(crate) fn extractor() -> &'static Path {
     static DIR: OnceLock<PathBuf> = OnceLock::new();
     DIR.get_or_init(|| {
         let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("eval-fgd");

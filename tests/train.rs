@@ -131,7 +131,7 @@ fn the_tiny_model_overfits_a_handful_of_windows() {
         probes
             .iter()
             .map(|(k, e)| {
-                batch_loss(model, &schedule, &batch, k, e)
+                batch_loss(model, &schedule, &batch, k, e, config.train.velocity_weight)
                     .unwrap()
                     .to_scalar::<f32>()
                     .unwrap() as f64
@@ -143,7 +143,15 @@ fn the_tiny_model_overfits_a_handful_of_windows() {
     let mut rng = Rng::new(3);
     for step in 1..=config.train.steps {
         let (k, e) = draw(&mut rng, &schedule, &batch);
-        let loss = batch_loss(&model, &schedule, &batch, &k, &e).unwrap();
+        let loss = batch_loss(
+            &model,
+            &schedule,
+            &batch,
+            &k,
+            &e,
+            config.train.velocity_weight,
+        )
+        .unwrap();
         let grads = loss.backward().unwrap();
         let lr = gestadapt::train::optimizer::learning_rate(&config.train, step);
         adam.update(params.vars(), &grads, lr).unwrap();
@@ -159,6 +167,87 @@ fn the_tiny_model_overfits_a_handful_of_windows() {
     );
     assert!(after * 10.0 <= before, "loss {before:.4} → {after:.4}");
 }
+
+/// Issue 18's regression test, end to end through the CLI: `tiny` trained
+/// on 8 windows until its loss has levelled off, then made to generate
+/// those windows again from their own history, speech and box. A model
+/// that learned them puts the wrists near the real ones with the real
+/// motion's smoothness; the noise the samplers once gave back (wrists
+/// 42 cm apart from one frame to the next, Jerk ~95× the data's) fails both.
+#[test]
+fn tiny_trained_on_eight_windows_generates_them_back_smoothly() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("run");
+    let trained = json(&gestadapt(&[
+        "-q",
+        "train",
+        "--shards",
+        s(fixture()),
+        "--preset",
+        "tiny",
+        "--windows",
+        "8",
+        "--batch",
+        "8",
+        "--steps",
+        OVERFIT_STEPS,
+        "--json",
+        "--out",
+        s(&run),
+    ]));
+    assert_eq!(trained["windows"], 8, "{trained}");
+    let (first, last) = (
+        trained["first_loss"].as_f64().unwrap(),
+        trained["last_loss"].as_f64().unwrap(),
+    );
+    for (sampler, steps) in [("ddpm", "500"), ("ddim", "20")] {
+        let report = json(&gestadapt(&[
+            "eval",
+            "--checkpoint",
+            s(&run),
+            "--fgd",
+            s(crate::eval::extractor()),
+            "--shards",
+            s(fixture()),
+            "--split",
+            "train",
+            "--limit",
+            "8",
+            "--runs",
+            "1",
+            "--guidance",
+            "0",
+            "--sampler",
+            sampler,
+            "--steps",
+            steps,
+            "--json",
+        ]));
+        let real_jerk = report["reference"]["jerk_cm_s3"].as_f64().unwrap();
+        let metrics = &report["rows"][0]["runs"][0];
+        let jerk = metrics["jerk_cm_s3"].as_f64().unwrap();
+        let error = metrics["wrist_error_cm"].as_f64().unwrap();
+        eprintln!(
+            "overfit {sampler}: loss {first:.3} → {last:.3}; wrists {error:.2} cm from the real ones; Jerk {jerk:.0} against {real_jerk:.0} cm/s³ ({:.2}×)",
+            jerk / real_jerk
+        );
+        assert_eq!(metrics["diverged_windows"], 0, "{sampler}: {metrics}");
+        assert!(
+            error < OVERFIT_WRIST_CM,
+            "{sampler}: wrists {error:.2} cm off"
+        );
+        assert!(
+            jerk < 2.0 * real_jerk,
+            "{sampler}: Jerk {jerk:.0} against the real {real_jerk:.0} cm/s³"
+        );
+    }
+}
+
+/// Updates of the overfit test: its loss has levelled off by then.
+const OVERFIT_STEPS: &str = "800";
+
+/// "Within a few cm" of the real wrists, on average.
+const OVERFIT_WRIST_CM: f64 = 3.0;
 
 fn tiny_run(out: &Path, steps: &str, extra: &[&str]) -> serde_json::Value {
     let mut args = vec![

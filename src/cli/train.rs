@@ -31,6 +31,11 @@ pub struct TrainArgs {
     /// Train only on these corpora (a single-corpus expert); repeatable.
     #[arg(long, value_name = "NAME", num_args = 1..)]
     corpus: Vec<String>,
+    /// Train only on N train windows spread evenly in file order (after
+    /// --corpus): overfitting a handful checks the pipeline end to end;
+    /// without --corpus, `eval --split train --limit N` scores the same ones.
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..))]
+    windows: Option<u64>,
     /// Total updates (overrides the configuration; with --resume it extends
     /// or shortens the run and stretches its learning-rate schedule).
     #[arg(long, value_name = "N")]
@@ -116,6 +121,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         // against the checkpoint's; none given keeps it.
         config: (!args.resume || args.changes_config()).then_some(config),
         corpora: args.corpus.clone(),
+        windows: args.windows,
         resume: args.resume,
         steps: args.steps,
         stop_after: args.stop_after,

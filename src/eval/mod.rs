@@ -111,6 +111,11 @@ pub struct RunMetrics {
     pub fgd: Option<f64>,
     /// Mean L1 distance between paired real and generated features.
     pub feature_l1: Option<f64>,
+    /// Mean distance of each generated wrist from the real window's at the
+    /// same frame (cm): how closely the model reproduces the motion it was
+    /// conditioned on, which only a model that overfits those windows
+    /// should do (`train --windows`).
+    pub wrist_error_cm: Option<f64>,
     pub bc: Option<f64>,
     pub jerk_cm_s3: Option<f64>,
     pub violation_cm: Option<f64>,
@@ -464,6 +469,7 @@ fn one_run(
     let mut scores = Vec::new();
     let mut generated_features = Vec::new();
     let mut paired = Vec::new();
+    let mut wrist_errors = Vec::new();
     let mut diverged = 0usize;
     for (c, chunk) in prepared.chunks(batch).enumerate() {
         let tick = Instant::now();
@@ -502,6 +508,22 @@ fn one_run(
                 continue;
             }
             debug_assert_eq!(frames.len(), STORED);
+            let real = sample::wrists_m(&frames_of(&w.motion[HISTORY * FEATURE_DIM..]));
+            let made_wrists = sample::wrists_m(&frames[HISTORY..]);
+            wrist_errors.push(
+                real.chunks_exact(3)
+                    .zip(made_wrists.chunks_exact(3))
+                    .map(|(a, b)| {
+                        100.0
+                            * a.iter()
+                                .zip(b)
+                                .map(|(x, y)| (x - y).powi(2))
+                                .sum::<f64>()
+                                .sqrt()
+                    })
+                    .sum::<f64>()
+                    / (real.len() / 3) as f64,
+            );
             scores.push(score(&frames, &p.workspace, &p.onsets));
             made.push((c * batch + k, frames.concat()));
         }
@@ -531,6 +553,7 @@ fn one_run(
         seed,
         fgd,
         feature_l1: mean(paired.iter().map(|&v| Some(v))),
+        wrist_error_cm: mean(wrist_errors.iter().map(|&v| Some(v))),
         bc: mean(scores.iter().map(|s| s.bc)),
         jerk_cm_s3: mean(scores.iter().map(|s| s.jerk)),
         violation_cm: mean(scores.iter().map(|s| Some(s.violation))),

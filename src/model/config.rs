@@ -59,13 +59,33 @@ pub struct ModelConfig {
     pub time_dim: usize,
 }
 
-/// The DDPM noise schedule: `steps` linear betas from start to end.
+/// The DDPM noise schedule: `steps` linear betas from start to end, and
+/// what the network is trained to predict.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct DiffusionConfig {
     pub steps: usize,
     pub beta_start: f64,
     pub beta_end: f64,
+    /// The network's output (absent in files written before it existed:
+    /// `epsilon`, the paper's).
+    #[serde(default)]
+    pub prediction: Prediction,
+}
+
+/// What the denoiser's output is.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Prediction {
+    /// The noise ε (the paper, §IV-B).
+    #[default]
+    Epsilon,
+    /// The clean target frames x₀ (MDM's choice for motion).
+    Sample,
+    /// v = √ᾱ ε − √(1 − ᾱ) x₀ (Salimans & Ho, 2022): x̂₀ = √ᾱ x_k − √(1 − ᾱ) v̂
+    /// starts from the noisy frames themselves where the noise is small, and
+    /// from the network's answer where it is large.
+    Velocity,
 }
 
 /// Optimisation and data reading.
@@ -99,6 +119,12 @@ pub struct TrainConfig {
     /// Standard deviations below this are raised to it before normalising,
     /// so near-constant dimensions are not blown up.
     pub min_std: f64,
+    /// Weight of the velocity term: the mean square error of the clean
+    /// estimate's frame-to-frame differences (from the last history frame
+    /// on), added to the prediction loss (absent in older files: 0, the
+    /// paper's loss alone).
+    #[serde(default)]
+    pub velocity_weight: f64,
 }
 
 /// A training run's configuration.
@@ -195,7 +221,7 @@ impl TrainConfig {
     /// extractor's alike).
     pub fn validate(&self) -> Result<(), ConfigError> {
         let t = self;
-        let checks: [(bool, &str); 7] = [
+        let checks: [(bool, &str); 8] = [
             (
                 t.batch > 0 && t.steps > 0,
                 "train.batch and train.steps must be positive",
@@ -218,6 +244,10 @@ impl TrainConfig {
                 "train.shuffle_buffer, checkpoint_every and stats_windows must be positive",
             ),
             (t.min_std > 0.0, "train.min_std must be positive"),
+            (
+                t.velocity_weight >= 0.0 && t.velocity_weight.is_finite(),
+                "train.velocity_weight must not be negative",
+            ),
         ];
         first_failure(&checks)
     }

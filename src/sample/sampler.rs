@@ -14,7 +14,7 @@
 //! replaces ε in the update:
 //! - DDPM: x_{k−1} = (x_k − β_k/√(1−ᾱ_k) ε̃)/√(1−β_k) + σ_k z with the
 //!   posterior variance σ_k² = β_k (1−ᾱ_{k−1})/(1−ᾱ_k), no noise at k = 1;
-//! - DDIM (η = 0) over the steps k_i = round(i·K/N), i = N..1:
+//! - DDIM (η = 0) over N steps evenly spaced from K down to 1:
 //!   x̃₀ = (x_k − √(1−ᾱ_k) ε̃)/√ᾱ_k, x_{k'} = √ᾱ_{k'} x̃₀ + √(1−ᾱ_{k'}) ε̃,
 //!   and x̃₀ itself after the last step. λ_k is the same formula, so the
 //!   fast sampler applies the guidance at fewer steps.
@@ -77,9 +77,21 @@ impl Settings {
         match self.method {
             Method::Ddpm => (1..=steps).rev().collect(),
             Method::Ddim { steps: n } => {
-                let mut ks: Vec<usize> = (1..=n)
-                    .rev()
-                    .map(|i| ((i * steps) as f64 / n as f64).round().max(1.0) as usize)
+                // Evenly spaced from K down to 1 (both visited): the last
+                // clean estimate is taken where the state is nearly clean,
+                // as DDPM's is, rather than at K/N, where the state still
+                // holds √(1 − ᾱ) noise for the network to pass through.
+                let n = n.clamp(1, steps);
+                let mut ks: Vec<usize> = (0..n)
+                    .map(|i| {
+                        let span = (steps - 1) as f64;
+                        let back = if n == 1 {
+                            0.0
+                        } else {
+                            span * i as f64 / (n - 1) as f64
+                        };
+                        steps - back.round() as usize
+                    })
                     .collect();
                 ks.dedup();
                 ks
@@ -284,12 +296,22 @@ impl Sampler {
         let b = batch.size;
         let [history, audio, workspace] = batch.conditions(DType::F32, &self.device)?;
         let conditioning = self.model.condition(&history, &audio, &workspace)?;
+        let schedule = &self.process.schedule;
         let predict = |state: Vec<f32>, k: usize| {
-            let noisy = Tensor::from_vec(state, (b, TARGET, dim), &self.device)?;
-            self.model
+            let noisy = Tensor::from_slice(&state, (b, TARGET, dim), &self.device)?;
+            let output: Vec<f32> = self
+                .model
                 .denoise(&conditioning, &noisy, &vec![k; b])?
                 .flatten_all()?
-                .to_vec1()
+                .to_vec1()?;
+            // The process works with ε̂; an x₀-predicting model's answer is
+            // turned into the ε̂ it implies at this state.
+            let a = schedule.alpha_bar(k);
+            Ok(output
+                .iter()
+                .zip(&state)
+                .map(|(&o, &x)| schedule.prediction.noise(o as f64, x as f64, a) as f32)
+                .collect())
         };
         self.process.run(starts, settings, predict, on_step)
     }
@@ -535,13 +557,13 @@ mod tests {
     }
 
     #[test]
-    fn ddim_visits_evenly_spaced_steps_down_to_k_over_n() {
+    fn ddim_visits_evenly_spaced_steps_from_k_down_to_1() {
         let settings = Settings {
             method: Method::Ddim { steps: 10 },
             ..Settings::paper(500)
         };
         let ks = settings.schedule(500);
-        assert_eq!(ks, vec![500, 450, 400, 350, 300, 250, 200, 150, 100, 50]);
+        assert_eq!(ks, vec![500, 445, 389, 334, 278, 223, 167, 112, 56, 1]);
         let all = Settings::paper(500).schedule(500);
         assert_eq!((all.len(), all[0], all[499]), (500, 500, 1));
         // More steps than K collapse to every step once.

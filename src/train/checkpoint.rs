@@ -35,6 +35,10 @@ pub struct Meta {
     pub config: Config,
     /// The corpora trained on (empty: all).
     pub corpora: Vec<String>,
+    /// Only this many of their windows, spread evenly (`train --windows`);
+    /// absent: all.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub windows: Option<u64>,
     /// sha256 of every train shard, in build.json order.
     pub shards: Vec<String>,
     /// The noise and timestep generator after `step` updates.

@@ -8,10 +8,13 @@
 //!
 //! A run directory holds `checkpoint.safetensors`, `config.toml` (the
 //! resolved configuration, for reading) and `loss.jsonl` (one line per
-//! update: step, loss, learning rate, gradient norm, seconds).
+//! update: step, loss, learning rate, gradient norm, seconds; the first
+//! update's line and every checkpoint's also carry the [`probe`]'s
+//! per-bucket figures on held-out windows).
 
 pub mod checkpoint;
 pub mod optimizer;
+pub mod probe;
 pub mod reader;
 
 use std::io::Write;
@@ -30,7 +33,8 @@ use crate::model::params::Params;
 use crate::rng::Rng;
 use checkpoint::{CheckpointError, Meta, State};
 use optimizer::{learning_rate, AdamW};
-use reader::{Reader, ReaderError};
+use probe::Probe;
+use reader::{Reader, ReaderError, Split};
 
 /// What to train.
 #[derive(Clone, Debug)]
@@ -44,6 +48,10 @@ pub struct TrainOptions {
     pub config: Option<Config>,
     /// Train only on these corpora (empty: all).
     pub corpora: Vec<String>,
+    /// Train only on this many of those windows, spread evenly in file
+    /// order ([`Reader::spread_windows`]); on resume it must be the run's
+    /// own or absent.
+    pub windows: Option<u64>,
     /// Continue the run in `out` from its checkpoint.
     pub resume: bool,
     /// Total updates, overriding the configuration's (on resume it may
@@ -143,6 +151,35 @@ pub fn measure_normaliser(reader: &Reader, config: &Config) -> Result<Normaliser
     Ok(moments.normaliser(config.train.min_std))
 }
 
+/// The probe of a run: windows of the test split (of the run's corpora),
+/// or of the train split when the build has no test windows.
+fn make_probe(run: &Run, shards: &Path) -> Result<Probe, TrainError> {
+    let corpora = &run.meta.corpora;
+    for split in ["test", "train"] {
+        let mut windows = Split::open(shards, split)?;
+        windows
+            .entries
+            .retain(|e| corpora.is_empty() || corpora.contains(&e.corpus));
+        if !windows.entries.is_empty() {
+            return Ok(Probe::new(
+                probe::spread_windows(&windows)?,
+                split,
+                &run.meta.config,
+                &run.normaliser,
+                run.meta.config.train.seed ^ PROBE_SEED,
+            ));
+        }
+    }
+    Err(TrainError::Reader(ReaderError::Empty {
+        dir: shards.to_path_buf(),
+        corpora: corpora.clone(),
+    }))
+}
+
+/// Mixed into the run's seed for the probe's noise, which must not share
+/// a stream with the run's own draws.
+const PROBE_SEED: u64 = 0x70_72_6f_62_65;
+
 /// The model, optimiser, generator and reader of a run, fresh or resumed.
 struct Run {
     meta: Meta,
@@ -178,6 +215,13 @@ fn resume(options: &TrainOptions, sums: Vec<String>) -> Result<Run, TrainError> 
             }
         )));
     }
+    if options.windows.is_some() && options.windows != meta.windows {
+        return Err(TrainError::Usage(format!(
+            "--windows differs from the checkpoint's run ({})",
+            meta.windows
+                .map_or("all windows".to_string(), |n| format!("{n} windows"))
+        )));
+    }
     if meta.shards != sums {
         return Err(TrainError::Usage(format!(
             "{}: the train shards differ from those the checkpoint in {} was trained on",
@@ -207,6 +251,9 @@ fn resume(options: &TrainOptions, sums: Vec<String>) -> Result<Run, TrainError> 
         train.shuffle_buffer,
         train.seed,
     )?;
+    if let Some(n) = meta.windows {
+        reader = reader.spread_windows(n);
+    }
     reader.restore(&meta.reader)?;
     truncate_log(&options.out.join("loss.jsonl"), meta.step)?;
     write_config(&options.out, &meta.config)?;
@@ -244,12 +291,15 @@ fn fresh(options: &TrainOptions, sums: Vec<String>) -> Result<Run, TrainError> {
         .validate()
         .map_err(|e| TrainError::Usage(e.to_string()))?;
     let train = &config.train;
-    let reader = Reader::open(
+    let mut reader = Reader::open(
         &options.shards,
         &options.corpora,
         train.shuffle_buffer,
         train.seed,
     )?;
+    if let Some(n) = options.windows {
+        reader = reader.spread_windows(n);
+    }
     let normaliser = measure_normaliser(&reader, &config)?;
     let root = Rng::new(train.seed);
     let mut params = Params::fresh(root.fork(2), DType::F32, &crate::model::device());
@@ -265,6 +315,7 @@ fn fresh(options: &TrainOptions, sums: Vec<String>) -> Result<Run, TrainError> {
         step: 0,
         config,
         corpora: options.corpora.clone(),
+        windows: options.windows,
         shards: sums,
         rng: root.fork(3),
         reader: reader.position(),
@@ -314,21 +365,34 @@ fn next_batch(run: &mut Run) -> Result<Batch, TrainError> {
     Ok(batch)
 }
 
-/// The ε-prediction loss of `model` on `batch` at diffusion `steps` with
-/// `noise` (B × 30 × F): one forward pass, graph kept for backward.
+/// The training loss of `model` on `batch` at diffusion `steps` with
+/// `noise` (B × 30 × F): the mean square error of the prediction (ε, x₀ or
+/// v, as the schedule says), plus `velocity_weight` times the velocity
+/// term of the clean estimate ([`diffusion::velocity_loss`]); one forward
+/// pass, graph kept for backward.
 pub fn batch_loss(
     model: &Denoiser,
     schedule: &Schedule,
     batch: &Batch,
     steps: &[usize],
     noise: &[f32],
+    velocity_weight: f64,
 ) -> candle_core::Result<Tensor> {
     let device = crate::model::device();
     let [history, audio, workspace] = batch.conditions(DType::F32, &device)?;
     let noisy = schedule.noised(&batch.target, noise, steps);
     let shape = (batch.size, TARGET, batch.dim);
+    let per = TARGET * batch.dim;
+    let prediction = schedule.prediction;
+    let target: Vec<f32> = batch
+        .target
+        .iter()
+        .zip(noise)
+        .enumerate()
+        .map(|(i, (&x0, &e))| prediction.target(x0, e, schedule.alpha_bar(steps[i / per])))
+        .collect();
+    let target = Tensor::from_vec(target, shape, &device)?;
     let noisy = Tensor::from_vec(noisy, shape, &device)?;
-    let noise = Tensor::from_slice(noise, shape, &device)?;
     let predicted = model.forward(&Inputs {
         noisy: &noisy,
         history: &history,
@@ -336,7 +400,22 @@ pub fn batch_loss(
         workspace: &workspace,
         steps,
     })?;
-    diffusion::loss(&predicted, &noise)
+    let loss = diffusion::loss(&predicted, &target)?;
+    if velocity_weight == 0.0 {
+        return Ok(loss);
+    }
+    let coefficients = |pick: fn((f64, f64)) -> f64| -> candle_core::Result<Tensor> {
+        let c: Vec<f32> = steps
+            .iter()
+            .map(|&k| pick(prediction.clean_coefficients(schedule.alpha_bar(k))) as f32)
+            .collect();
+        Tensor::from_vec(c, (batch.size, 1, 1), &device)
+    };
+    let clean = (noisy.broadcast_mul(&coefficients(|c| c.0)?)?
+        + predicted.broadcast_mul(&coefficients(|c| c.1)?)?)?;
+    let x0 = Tensor::from_slice(&batch.target, shape, &device)?;
+    let velocity = diffusion::velocity_loss(&clean, &x0, &history)?;
+    loss + (velocity * velocity_weight)?
 }
 
 /// Draws a batch's diffusion steps (uniform in 1..=K) and noise.
@@ -389,11 +468,19 @@ pub fn train(options: &TrainOptions, on: &mut dyn FnMut(Event)) -> Result<Outcom
         .map_err(io(&log_path))?;
     let mut losses = Vec::new();
     let first_step = run.meta.step;
+    let probe = make_probe(&run, &options.shards)?;
     while run.meta.step < end {
         let tick = Instant::now();
         let batch = next_batch(&mut run)?;
         let (diffusion_steps, noise) = draw(&mut run.meta.rng, &schedule, &batch);
-        let loss = batch_loss(&run.model, &schedule, &batch, &diffusion_steps, &noise)?;
+        let loss = batch_loss(
+            &run.model,
+            &schedule,
+            &batch,
+            &diffusion_steps,
+            &noise,
+            run.meta.config.train.velocity_weight,
+        )?;
         let value = loss.to_dtype(DType::F64)?.to_scalar::<f64>()?;
         let step = run.meta.step + 1;
         if !value.is_finite() {
@@ -404,20 +491,29 @@ pub fn train(options: &TrainOptions, on: &mut dyn FnMut(Event)) -> Result<Outcom
         let update = run.optimiser.update(run.params.vars(), &grads, lr)?;
         run.meta.step = step;
         losses.push(value);
-        let line = serde_json::json!({
+        let checkpointing = step % run.meta.config.train.checkpoint_every == 0 || step == end;
+        let mut line = serde_json::json!({
             "step": step,
             "loss": value,
             "lr": lr,
             "grad_norm": update.grad_norm,
             "seconds": tick.elapsed().as_secs_f64(),
         });
+        if step == 1 || checkpointing {
+            let buckets = probe.score(&run.model, &schedule)?;
+            line["probe"] = serde_json::json!({
+                "split": probe.split,
+                "windows": probe.windows(),
+                "buckets": buckets,
+            });
+        }
         writeln!(log, "{line}").map_err(io(&log_path))?;
         on(Event::Update {
             step,
             loss: value,
             lr,
         });
-        if step % run.meta.config.train.checkpoint_every == 0 || step == end {
+        if checkpointing {
             run.meta.reader = run.reader.position();
             checkpoint::save(
                 &options.out,

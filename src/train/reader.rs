@@ -162,6 +162,28 @@ impl Reader {
         Ok(reader)
     }
 
+    /// Only `n` of the windows the filter keeps, spread evenly over them in
+    /// file order (window ⌊i·total/n⌋ for i < n, the ones `eval --limit n`
+    /// picks from the same split): a run that overfits a handful of windows
+    /// checks the pipeline end to end.
+    pub fn spread_windows(mut self, n: u64) -> Reader {
+        let total = self.windows;
+        if n < total {
+            let kept: std::collections::BTreeSet<u64> = (0..n).map(|i| i * total / n).collect();
+            let mut index = 0u64;
+            self.units.retain_mut(|unit| {
+                unit.rows.retain(|_| {
+                    index += 1;
+                    kept.contains(&(index - 1))
+                });
+                !unit.rows.is_empty()
+            });
+            self.windows = n;
+            self.order = self.epoch_order(0);
+        }
+        self
+    }
+
     /// Train windows the filter keeps.
     pub fn windows(&self) -> u64 {
         self.windows
