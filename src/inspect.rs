@@ -1,6 +1,7 @@
 //! Describing one recording without converting it (`gestadapt inspect`):
 //! its corpus, frame rates, frame counts and which unified joints it has.
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use serde::Serialize;
@@ -49,6 +50,11 @@ pub struct Inspection {
     pub joints_missing: Vec<MissingJoint>,
     /// Source joints no unified joint maps to (helpers, legs, props).
     pub unmapped_source_joints: Vec<String>,
+    /// SMPL-X files: their short string members by name (BEAT2's `model`
+    /// and `gender`, SHOW's `speaker_name`); empty for other formats.
+    pub text_members: BTreeMap<String, String>,
+    /// Includes a warning when the file's `gender` names another body
+    /// model than the SMPL-X model in use.
     pub warnings: Vec<String>,
 }
 
@@ -167,8 +173,9 @@ fn inspect_other(
     corpus_guessed: bool,
     fps: Option<f64>,
 ) -> Result<Inspection, InspectError> {
-    let (source_names, frames, frame_rate, frames_15hz, segments, warnings): (
+    let (source_names, frames, frame_rate, frames_15hz, segments, warnings, text_members): (
         &[&str],
+        _,
         _,
         _,
         _,
@@ -186,6 +193,7 @@ fn inspect_other(
                 frames_15hz,
                 takes.len(),
                 first.warnings.clone(),
+                BTreeMap::new(),
             )
         }
         _ => {
@@ -199,6 +207,7 @@ fn inspect_other(
                 frames_15hz,
                 1,
                 summary.warnings,
+                summary.text,
             )
         }
     };
@@ -231,6 +240,7 @@ fn inspect_other(
             .filter(|n| !spec.joints.iter().any(|j| j == *n))
             .map(|n| n.to_string())
             .collect(),
+        text_members,
         warnings,
     })
 }
@@ -289,6 +299,7 @@ fn inspect_bvh(
         joints_found,
         joints_missing,
         unmapped_source_joints,
+        text_members: BTreeMap::new(),
         warnings,
     })
 }

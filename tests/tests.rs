@@ -10,6 +10,7 @@ mod bvh_export;
 mod cli;
 mod common;
 mod eval;
+mod format_quirks;
 mod oracle;
 mod representation;
 mod retarget;

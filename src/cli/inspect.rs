@@ -79,5 +79,13 @@ pub fn run(args: InspectArgs) -> anyhow::Result<()> {
         );
     }
     println!("unmapped    {}", report.unmapped_source_joints.join(" "));
+    if !report.text_members.is_empty() {
+        let members: Vec<String> = report
+            .text_members
+            .iter()
+            .map(|(name, value)| format!("{name}={value:?}"))
+            .collect();
+        println!("strings     {}", members.join(" "));
+    }
     Ok(())
 }

@@ -15,7 +15,7 @@ use nalgebra::{UnitQuaternion, Vector3};
 
 use super::{LoadError, Take};
 use crate::array::Array;
-use crate::npz::read_npz;
+use crate::npz::NpzReader;
 use crate::resample::{FrameRate, Schedule};
 use crate::skeleton::Side;
 use crate::smplx::{
@@ -31,10 +31,13 @@ struct Frame {
     transl_m: [f64; 3],
 }
 
-/// The named arrays of a parameter file.
+/// The named arrays of a parameter file, and its short text members.
 struct Arrays<'a> {
     path: &'a Path,
     arrays: BTreeMap<String, Array>,
+    /// String members (BEAT2's `model` and `gender`, SHOW's
+    /// `speaker_name`), each element's text joined by `, `.
+    text: BTreeMap<String, String>,
 }
 
 impl Arrays<'_> {
@@ -80,21 +83,85 @@ impl Arrays<'_> {
     }
 }
 
-fn read_arrays(path: &Path, format: Format) -> Result<BTreeMap<String, Array>, LoadError> {
-    Ok(match format {
-        Format::SmplxNpz => read_npz(path)?.into_iter().collect(),
+/// The members a loader of this spec reads: the pose arrays, betas,
+/// translation and the frame rate. Nothing else of an `.npz` is decoded,
+/// so an extra member of any dtype (an object array, say) never stops a load.
+fn wanted_members(smplx: &SmplxSpec) -> Vec<&str> {
+    let mut keys: Vec<&str> = match &smplx.pose {
+        PoseSource::Vector { key, .. } => vec![key.as_str()],
+        PoseSource::Separate => vec![
+            "global_orient",
+            "body_pose_axis",
+            "body_pose",
+            "left_hand_pose",
+            "right_hand_pose",
+            "jaw_pose",
+            "leye_pose",
+            "reye_pose",
+        ],
+    };
+    keys.push(&smplx.betas_key);
+    keys.extend(smplx.transl_key.as_deref());
+    keys.push("mocap_frame_rate");
+    keys
+}
+
+/// Longest string member kept for display, in elements and characters per
+/// element; longer ones are not text worth showing.
+const MAX_TEXT_ELEMENTS: usize = 16;
+const MAX_TEXT_CHARS: usize = 256;
+
+fn read_arrays<'a>(path: &'a Path, spec: &CorpusSpec) -> Result<Arrays<'a>, LoadError> {
+    let smplx = spec
+        .smplx
+        .as_ref()
+        .expect("spec validation gives every SMPL-X format an [smplx] section");
+    let mut arrays = BTreeMap::new();
+    let mut text = BTreeMap::new();
+    match spec.format {
+        Format::SmplxNpz => {
+            let mut npz = NpzReader::open(path)?;
+            for key in wanted_members(smplx) {
+                if npz.contains(key) {
+                    arrays.insert(key.to_string(), npz.read(key)?);
+                }
+            }
+            // Short string members, found from their headers alone; one that
+            // does not decode is left out, not an error.
+            for name in npz.names().to_vec() {
+                let Ok(header) = npz.header(&name) else {
+                    continue;
+                };
+                let is_text = header.descr.get(1..2).is_some_and(|c| c == "U" || c == "S")
+                    && header.descr[2..]
+                        .parse::<usize>()
+                        .is_ok_and(|w| w <= MAX_TEXT_CHARS)
+                    && header.shape.iter().product::<usize>() <= MAX_TEXT_ELEMENTS;
+                if let Some(strings) = is_text
+                    .then(|| npz.read(&name).ok()?.strings())
+                    .flatten()
+                {
+                    text.insert(name, strings.join(", "));
+                }
+            }
+        }
         _ => {
             let value = crate::pickle::load(path)?;
             let entries = value.as_dict().ok_or_else(|| LoadError::Invalid {
                 path: path.to_path_buf(),
                 message: "the pickle holds no dict of SMPL-X parameters".into(),
             })?;
-            entries
-                .iter()
-                .filter_map(|(k, v)| Some((k.as_str()?.to_string(), v.as_array()?.clone())))
-                .collect()
+            for (k, v) in entries {
+                let Some(k) = k.as_str() else { continue };
+                if let Some(array) = v.as_array() {
+                    arrays.insert(k.to_string(), array.clone());
+                } else if let Some(s) = v.as_str().filter(|s| s.chars().count() <= MAX_TEXT_CHARS) {
+                    text.insert(k.to_string(), s.to_string());
+                }
+            }
         }
-    })
+    }
+    Ok(Arrays { path, arrays, text })
 }
 
 /// A hand's 45 axis-angle values from the file's `width` values.
@@ -226,6 +293,9 @@ pub struct Summary {
     pub frame_rate: FrameRate,
     /// Values per hand and frame (separate-array layout only).
     pub hand_values: Option<usize>,
+    /// The file's short string members by name (BEAT2: `model`,
+    /// `gender`), each element's text joined by `, `.
+    pub text: BTreeMap<String, String>,
     pub warnings: Vec<String>,
 }
 
@@ -238,6 +308,58 @@ fn frame_rate(arrays: &Arrays, spec: &CorpusSpec, fps: Option<f64>) -> FrameRate
         .and_then(|a| a.to_f64()?.first().copied())
         .filter(|v| v.is_finite() && *v > 0.0);
     FrameRate::resolve(fps, file_fps, spec.default_fps)
+}
+
+/// The body-model gender an SMPL-X model file is for: its own `gender`
+/// member when it has one, else its name, as the official files are named
+/// (`SMPLX_NEUTRAL.npz`, `SMPLX_MALE_shape2019_exp2020.npz`,
+/// `SMPLX_FEMALE.npz`, which `smplx.create` picks by gender). `None` when
+/// neither tells.
+pub fn model_gender(model: &Path) -> Option<String> {
+    let own = NpzReader::open(model).ok().and_then(|mut npz| {
+        let array = npz.read("gender").ok()?;
+        normalise_gender(array.strings()?.first()?)
+    });
+    own.or_else(|| {
+        let name = model.file_name()?.to_string_lossy().to_ascii_lowercase();
+        // FEMALE contains MALE: test it first.
+        ["female", "male", "neutral"]
+            .into_iter()
+            .find(|g| name.contains(g))
+            .map(str::to_string)
+    })
+}
+
+/// `neutral`, `male` or `female` from a gender as files spell it
+/// (`Neutral`, `b'male'`, `f`); `None` for anything else.
+fn normalise_gender(text: &str) -> Option<String> {
+    let text = text.trim().to_ascii_lowercase();
+    Some(
+        match text.as_str() {
+            "neutral" | "n" => "neutral",
+            "male" | "m" => "male",
+            "female" | "f" => "female",
+            _ => return None,
+        }
+        .to_string(),
+    )
+}
+
+/// A warning when the file's `gender` member names another body model than
+/// the SMPL-X model in use: its rest joints, so its bone directions, are
+/// not those the parameters were fitted with.
+fn gender_warning(arrays: &Arrays, model: &Path) -> Option<String> {
+    let written = arrays.text.get("gender")?;
+    let file_gender = normalise_gender(written)?;
+    let model_gender = model_gender(model)?;
+    (file_gender != model_gender).then(|| {
+        format!(
+            "the file's `gender` is `{written}`, but the SMPL-X model {} is {model_gender}; \
+             its rest joints differ from those the parameters were fitted with \
+             (pass --smplx-model with the {file_gender} model)",
+            model.display()
+        )
+    })
 }
 
 fn summary_of(arrays: &Arrays, spec: &CorpusSpec, fps: Option<f64>) -> Result<Summary, LoadError> {
@@ -263,20 +385,19 @@ fn summary_of(arrays: &Arrays, spec: &CorpusSpec, fps: Option<f64>) -> Result<Su
             ));
         }
     }
+    warnings.extend(gender_warning(arrays, &smplx.model));
     Ok(Summary {
         frames,
         frame_rate,
         hand_values,
+        text: arrays.text.clone(),
         warnings,
     })
 }
 
 /// Describes a parameter file without the body model (for `inspect`).
 pub fn summarise(path: &Path, spec: &CorpusSpec, fps: Option<f64>) -> Result<Summary, LoadError> {
-    let arrays = Arrays {
-        path,
-        arrays: read_arrays(path, spec.format)?,
-    };
+    let arrays = read_arrays(path, spec)?;
     summary_of(&arrays, spec, fps)
 }
 
@@ -298,10 +419,7 @@ pub(super) fn load(path: &Path, spec: &CorpusSpec, fps: Option<f64>) -> Result<T
         .smplx
         .as_ref()
         .expect("spec validation gives every SMPL-X format an [smplx] section");
-    let arrays = Arrays {
-        path,
-        arrays: read_arrays(path, spec.format)?,
-    };
+    let arrays = read_arrays(path, spec)?;
     let model = SmplxModel::load_shared(&smplx.model).map_err(|source| LoadError::Model {
         corpus: spec.name.clone(),
         source: Box::new(source),

@@ -48,6 +48,17 @@ impl BvhCorpus {
         }
     }
 
+    /// How the corpus spells the End Site keyword: real Trinity and GENEA
+    /// 2020 files write `End site` (issue 17: their first one stops a
+    /// case-sensitive reader at line 34, where this header has it too); the
+    /// BEAT and ZEGGS samples write `End Site`.
+    pub fn end_site(self) -> &'static str {
+        match self {
+            BvhCorpus::Trinity => "End site",
+            BvhCorpus::Beat | BvhCorpus::Zeggs => "End Site",
+        }
+    }
+
     /// The root joint's OFFSET in cm (Trinity's is absolute and non-zero).
     fn root_offset(self) -> [f64; 3] {
         match self {
@@ -400,7 +411,8 @@ impl Skeleton {
         (0..self.joints.len()).filter(move |&j| self.joints[j].parent == Some(joint))
     }
 
-    /// The HIERARCHY section, tab-indented, an End Site under every leaf.
+    /// The HIERARCHY section, tab-indented, an End Site under every leaf
+    /// (spelt as [`BvhCorpus::end_site`]).
     fn header(&self) -> String {
         let axis = ["X", "Y", "Z"];
         let rot: Vec<String> = self
@@ -456,8 +468,11 @@ impl Skeleton {
             };
             let _ = writeln!(
                 out,
-                "{pad}\tEnd Site\n{pad}\t{{\n{pad}\t\tOFFSET {:.6} {:.6} {:.6}\n{pad}\t}}",
-                tip[0], tip[1], tip[2]
+                "{pad}\t{}\n{pad}\t{{\n{pad}\t\tOFFSET {:.6} {:.6} {:.6}\n{pad}\t}}",
+                self.corpus.end_site(),
+                tip[0],
+                tip[1],
+                tip[2]
             );
         }
         let _ = writeln!(out, "{pad}}}");
@@ -578,7 +593,7 @@ mod tests {
             let skeleton = Skeleton::new(corpus);
             assert_eq!(skeleton.joint_count(), joints, "{corpus:?}");
             assert_eq!(skeleton.channel_count(), channels, "{corpus:?}");
-            let ends = skeleton.header().matches("End Site").count();
+            let ends = skeleton.header().matches(corpus.end_site()).count();
             let expected_ends = match corpus {
                 BvhCorpus::Beat => 13,
                 BvhCorpus::Trinity => 14,
@@ -593,5 +608,19 @@ mod tests {
         };
         assert_eq!(parent("RightHandPinky"), "RightHandRing");
         assert_eq!(parent("LeftHandThumb1"), "LeftHandIndex");
+    }
+
+    /// Trinity's first `End site` (under Head) is on line 34, as in the real
+    /// files of issue 17; BEAT and ZEGGS spell it `End Site`.
+    #[test]
+    fn end_sites_are_spelt_as_each_corpus_spells_them() {
+        let trinity = Skeleton::new(BvhCorpus::Trinity).header();
+        let first = trinity.lines().position(|l| l.trim() == "End site").unwrap();
+        assert_eq!(first + 1, 34);
+        assert!(!trinity.contains("End Site"));
+        for corpus in [BvhCorpus::Beat, BvhCorpus::Zeggs] {
+            let header = Skeleton::new(corpus).header();
+            assert!(header.contains("End Site") && !header.contains("End site"));
+        }
     }
 }

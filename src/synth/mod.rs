@@ -10,9 +10,9 @@
 //!
 //! ```text
 //! beat/beat_english_v0.2.1/1/1_wayne_0_1_1.{bvh,wav}    120 fps; 16 kHz mono PCM16 + LIST chunk
-//! beat/beat_english_v0.2.1/2/2_scott_0_2_2.{bvh,wav}    120 fps; 16 kHz mono float32
+//! beat/beat_english_v0.2.1/2/2_scott_0_2_2.{bvh,wav}    120 fps, `Frames: N.0`; 16 kHz mono float32
 //! beat/beat_english_v0.2.1/2/2_scott_0_3_3.{bvh,wav}    CORRUPT: BVH cut inside a data line
-//! trinity/GENEA_Challenge_2020_data_release/Training_data/Motion/Recording_00N.bvh   60 fps
+//! trinity/GENEA_Challenge_2020_data_release/Training_data/Motion/Recording_00N.bvh   60 fps, `End site`
 //! trinity/GENEA_Challenge_2020_data_release/Training_data/Audio/Recording_00N.wav    48 kHz stereo PCM16
 //! zeggs/clean/001_Neutral_0_x_1_0.{bvh,wav}             60 fps; 44.1 kHz mono PCM16 + LIST chunk
 //! zeggs/clean/001_Neutral_0_mirror_x_1_0.{bvh,wav}      left-right mirrored motion, same audio
@@ -23,6 +23,11 @@
 //! the `_x_1_0` stretch suffix is a guess. The BEAT header has the real
 //! 431-line shape (`MOTION` on line 429), since the joint and End Site
 //! counts are the real ones.
+//!
+//! File-format quirks follow what real files show, per corpus: Trinity's
+//! `End site` (issue 17), BEAT's tab indentation and `Frames: N.0`
+//! (beat2smpl README), BEAT2's `<U9`/`<U7` string members ([`smplx`]).
+//! They change the bytes, never the decoded motion.
 //!
 //! The real Trinity audio rate is not known (research/corpora-formats.md
 //! §5.3): 48 kHz stereo is a choice here, so that readers exercise resampling
@@ -126,6 +131,9 @@ struct Plan<'a> {
     channels: u16,
     format: SampleFormat,
     list: Option<&'a [(&'a str, &'a str)]>,
+    /// Write `Frames: N.0`, as some raw BEAT takes do (beat2smpl README:
+    /// `30_katya_1_1_1` and four others).
+    frames_as_float: bool,
 }
 
 const LIST_INFO: &[(&str, &str)] = &[("ISFT", "gestadapt synth"), ("INAM", "synthetic take")];
@@ -166,7 +174,11 @@ fn write_take(plan: &Plan, poses: &[Pose], audio_mono: &[f32]) -> Result<SynthTa
     for path in [&plan.motion, &plan.audio] {
         create_dir(path.parent().expect("take paths have a directory"))?;
     }
-    let text = Skeleton::new(plan.corpus).file_text(poses);
+    let mut text = Skeleton::new(plan.corpus).file_text(poses);
+    if plan.frames_as_float {
+        let count = format!("\nFrames: {}\n", poses.len());
+        text = text.replacen(&count, &format!("\nFrames: {}.0\n", poses.len()), 1);
+    }
     bvh::write_text_atomic(&plan.motion, text.as_bytes())?;
     audio::write_wav(
         &plan.audio,
@@ -229,6 +241,7 @@ pub fn synthesise_bvh_corpora(out: &Path, config: &SynthConfig) -> Result<SynthR
             channels: 1,
             format,
             list,
+            frames_as_float: k == 1,
         };
         let (poses, audio) =
             synthesise_take(plan.corpus, plan.duration_s, plan.rate_hz, seed(k as u64));
@@ -270,6 +283,7 @@ pub fn synthesise_bvh_corpora(out: &Path, config: &SynthConfig) -> Result<SynthR
             channels: 2,
             format: SampleFormat::Pcm16,
             list: (k == 0).then_some(LIST_INFO),
+            frames_as_float: false,
         };
         let (poses, audio) =
             synthesise_take(plan.corpus, plan.duration_s, plan.rate_hz, seed(20 + k));
@@ -286,6 +300,7 @@ pub fn synthesise_bvh_corpora(out: &Path, config: &SynthConfig) -> Result<SynthR
         channels: 1,
         format: SampleFormat::Pcm16,
         list: Some(LIST_INFO),
+        frames_as_float: false,
     };
     let (poses, audio) = synthesise_take(plan.corpus, plan.duration_s, plan.rate_hz, seed(30));
     let original = write_take(&plan, &poses, &audio)?;

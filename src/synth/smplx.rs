@@ -8,7 +8,7 @@
 //! show/oliver/<video>/train/<clip>/<clip>.{pkl,wav}            30 fps, ≤10 s; 22,050 Hz stereo PCM16
 //! streamer/train/gestures/000/<md5>/<start>_<end>.pkl          25 fps, 10 s
 //! streamer/train/anon_audios/000/<md5>/<start>_<end>.wav       22,050 Hz mono float32
-//! beat2/beat_english_v2.0.0/smplxflame_30/2_scott_0_1_1.npz    30 fps (mocap_frame_rate)
+//! beat2/beat_english_v2.0.0/smplxflame_30/2_scott_0_1_1.npz    30 fps (mocap_frame_rate), model/gender as <U9/<U7
 //! beat2/beat_english_v2.0.0/wave16k/2_scott_0_1_1.wav          16 kHz mono PCM16
 //! beat2/beat_english_v2.0.0/train_test_split.csv                `id,type` per take
 //! ted_expressive/train/<vid>/0000.npz                          25 fps, audio_raw 16 kHz inside
@@ -626,11 +626,13 @@ pub fn synthesise_smplx_corpora(
         shape: vec![],
         data: ArrayData::I64(vec![30]),
     };
+    // numpy unicode scalars, as `np.savez(model='smplx2020', ...)` writes
+    // them and as every real BEAT2 file holds them: `<U9` and `<U7`.
     let text = |s: &str| Array {
         shape: vec![],
-        data: ArrayData::Bytes {
-            width: s.len(),
-            data: s.as_bytes().to_vec(),
+        data: ArrayData::Unicode {
+            width: s.chars().count(),
+            data: s.chars().map(u32::from).collect(),
         },
     };
     let (model_a, gender_a) = (text("smplx2020"), text("neutral"));
