@@ -58,11 +58,15 @@ impl<R: BufRead> BvhReader<R> {
             if line.contains(&0) {
                 return Err(parse_error(line_number, ParseError::Binary));
             }
-            // Joint names outside ASCII are rare; a file that is not UTF-8
-            // is read as Latin-1 (every byte a char) rather than refused.
+            // Joint names outside ASCII are rare; a line that is not UTF-8
+            // is read as Latin-1 (every byte a char) rather than refused,
+            // unless it holds control bytes, which text does not.
             let text = match std::str::from_utf8(&line) {
                 Ok(text) => text.to_string(),
-                Err(_) => line.iter().map(|&b| char::from(b)).collect(),
+                Err(_) if line.iter().all(|&b| !is_control(b)) => {
+                    line.iter().map(|&b| char::from(b)).collect()
+                }
+                Err(_) => return Err(parse_error(line_number, ParseError::Binary)),
             };
             let text = text.trim_start_matches('\u{feff}').trim_end();
             let is_frame_time = is_frame_time_line(text);
@@ -148,6 +152,12 @@ impl<R: BufRead> BvhReader<R> {
             kind,
         }
     }
+}
+
+/// C0 and C1 control bytes other than the blanks (tab, form feed, vertical
+/// tab): in a line, a sign of binary data rather than Latin-1 text.
+fn is_control(b: u8) -> bool {
+    matches!(b, 0x00..=0x08 | 0x0E..=0x1F | 0x7F..=0x9F)
 }
 
 /// Whether a header line is the `Frame Time:` line, which ends the header:
