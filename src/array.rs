@@ -330,7 +330,6 @@ fn f16_to_f32(bits: u16) -> f32 {
     f32::from_bits(sign | magnitude)
 }
 
-
 /// Decodes `N`-byte numbers; a trailing partial item cannot occur, as
 /// [`Array::from_raw`] checked the length.
 fn numbers<const N: usize, T>(
@@ -767,13 +766,20 @@ mod tests {
             points.resize(width, 0);
             points
                 .iter()
-                .flat_map(|p| if big { p.to_be_bytes() } else { p.to_le_bytes() })
+                .flat_map(|p| {
+                    if big {
+                        p.to_be_bytes()
+                    } else {
+                        p.to_le_bytes()
+                    }
+                })
                 .collect()
         };
         for big in [false, true] {
             let mut raw = ucs4("smplx2020", 9, big);
             raw.extend(ucs4("neutral", 9, big));
-            let array = Array::from_raw(vec![2], ElementType::Unicode(9), big, false, &raw).unwrap();
+            let array =
+                Array::from_raw(vec![2], ElementType::Unicode(9), big, false, &raw).unwrap();
             assert_eq!(array.dtype_name(), "<U9");
             assert_eq!(array.strings().unwrap(), ["smplx2020", "neutral"]);
             assert_eq!(array.to_f64(), None);
@@ -804,7 +810,14 @@ mod tests {
             },
         };
         assert_eq!(bytes.strings().unwrap(), ["a\0b", "\u{FFFD}x"]);
-        assert_eq!(Array { shape: vec![], data: ArrayData::F32(vec![1.0]) }.strings(), None);
+        assert_eq!(
+            Array {
+                shape: vec![],
+                data: ArrayData::F32(vec![1.0])
+            }
+            .strings(),
+            None
+        );
     }
 
     #[test]
@@ -821,10 +834,7 @@ mod tests {
         let ArrayData::F32(values) = &array.data else {
             panic!("half floats decode to f32: {:?}", array.data);
         };
-        assert_eq!(
-            &values[..3],
-            &[1.0, -2.0, 65504.0],
-        );
+        assert_eq!(&values[..3], &[1.0, -2.0, 65504.0],);
         assert_eq!(values[3], 2f32.powi(-24));
         assert!(values[4] == 0.0 && values[4].is_sign_negative());
         assert_eq!(values[5], f32::INFINITY);

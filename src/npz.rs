@@ -1530,10 +1530,19 @@ for k, v in arrays.items():
             points.resize(width, 0);
             points
                 .iter()
-                .flat_map(|p| if big { p.to_be_bytes() } else { p.to_le_bytes() })
+                .flat_map(|p| {
+                    if big {
+                        p.to_be_bytes()
+                    } else {
+                        p.to_le_bytes()
+                    }
+                })
                 .collect()
         };
-        let half: Vec<u8> = [0x3C00u16, 0xB800].iter().flat_map(|b| b.to_le_bytes()).collect();
+        let half: Vec<u8> = [0x3C00u16, 0xB800]
+            .iter()
+            .flat_map(|b| b.to_le_bytes())
+            .collect();
         let members: Vec<(&str, Vec<u8>)> = vec![
             (
                 "model",
@@ -1551,19 +1560,31 @@ for k, v in arrays.items():
             ),
             (
                 "empty_text",
-                npy_bytes("{'descr': '<U0', 'fortran_order': False, 'shape': (2,), }", &[]),
+                npy_bytes(
+                    "{'descr': '<U0', 'fortran_order': False, 'shape': (2,), }",
+                    &[],
+                ),
             ),
             (
                 "speaker",
-                npy_bytes("{'descr': '|S4', 'fortran_order': False, 'shape': (), }", b"seth"),
+                npy_bytes(
+                    "{'descr': '|S4', 'fortran_order': False, 'shape': (), }",
+                    b"seth",
+                ),
             ),
             (
                 "flags",
-                npy_bytes("{'descr': '|b1', 'fortran_order': False, 'shape': (3,), }", &[1, 0, 7]),
+                npy_bytes(
+                    "{'descr': '|b1', 'fortran_order': False, 'shape': (3,), }",
+                    &[1, 0, 7],
+                ),
             ),
             (
                 "half",
-                npy_bytes("{'descr': '<f2', 'fortran_order': False, 'shape': (2,), }", &half),
+                npy_bytes(
+                    "{'descr': '<f2', 'fortran_order': False, 'shape': (2,), }",
+                    &half,
+                ),
             ),
             (
                 // A pickled list: 600 bytes the header does not describe.
@@ -1592,7 +1613,8 @@ for k, v in arrays.items():
             zip.finish().unwrap();
         }
         let mut reader = NpzReader::open(&path).unwrap();
-        let text = |reader: &mut NpzReader, name: &str| reader.read(name).unwrap().strings().unwrap();
+        let text =
+            |reader: &mut NpzReader, name: &str| reader.read(name).unwrap().strings().unwrap();
         assert_eq!(text(&mut reader, "model"), ["smplx2020"]);
         assert_eq!(text(&mut reader, "gender"), ["neutral"]);
         assert_eq!(text(&mut reader, "empty_text"), ["", ""]);
@@ -1601,7 +1623,10 @@ for k, v in arrays.items():
             reader.read("flags").unwrap().data,
             ArrayData::Bool(vec![true, false, true])
         );
-        assert_eq!(reader.read("half").unwrap().data, ArrayData::F32(vec![1.0, -0.5]));
+        assert_eq!(
+            reader.read("half").unwrap().data,
+            ArrayData::F32(vec![1.0, -0.5])
+        );
         assert_eq!(
             reader.read("meta").unwrap_err().to_string(),
             format!(
@@ -1654,7 +1679,10 @@ for k, v in arrays.items():
         write_npy(&mut bytes, &names).unwrap();
         let header = read_npy_header(&mut bytes.as_slice()).unwrap();
         assert_eq!(header.descr, "<U7");
-        assert_eq!(bytes.len() - header_block(ElementType::Unicode(7), &[2]).len(), 56);
+        assert_eq!(
+            bytes.len() - header_block(ElementType::Unicode(7), &[2]).len(),
+            56
+        );
         let short = Array {
             shape: vec![2],
             data: ArrayData::Unicode {

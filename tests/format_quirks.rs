@@ -190,7 +190,10 @@ fn inspect_shows_the_string_members_and_warns_when_the_gender_disagrees() {
     // Guessed corpus, spec default model (absent; its name says neutral).
     let report = gestadapt::inspect::inspect(&path, None, None).unwrap();
     assert_eq!(report.corpus, "beat2");
-    assert_eq!(report.text_members.into_iter().collect::<Vec<_>>(), expected_text);
+    assert_eq!(
+        report.text_members.into_iter().collect::<Vec<_>>(),
+        expected_text
+    );
     assert!(report.warnings.is_empty(), "{:?}", report.warnings);
     let cases = [
         ("SMPLX_NEUTRAL_2020.npz", None),
@@ -254,7 +257,10 @@ fn synthetic_corpora_carry_the_real_format_quirks() {
     assert_eq!(trinity.matches("End site").count(), 14);
     let beat = std::fs::read_to_string(&takes("beat")[1].motion).unwrap();
     let frames = takes("beat")[1].frames;
-    assert!(beat.contains(&format!("\nFrames: {frames}.0\n")), "{frames}");
+    assert!(
+        beat.contains(&format!("\nFrames: {frames}.0\n")),
+        "{frames}"
+    );
     let take = load(
         &takes("trinity")[0].motion,
         &CorpusSpec::find("trinity").unwrap(),
@@ -306,7 +312,12 @@ fn respelt_sample_reads_the_same(test: &str, sample: &str) {
         let (h, f) = read_bvh(&variant);
         assert_eq!(h.joints, header.joints, "{name}");
         assert_eq!(
-            (h.channel_count, h.frame_time_s, h.declared_frames, h.motion_line),
+            (
+                h.channel_count,
+                h.frame_time_s,
+                h.declared_frames,
+                h.motion_line
+            ),
             (
                 header.channel_count,
                 header.frame_time_s,

@@ -164,7 +164,9 @@ fn is_control(b: u8) -> bool {
 /// `Frame Time`, `Frame time`, `FRAME TIME:` alike.
 fn is_frame_time_line(text: &str) -> bool {
     let mut words = text.split_ascii_whitespace();
-    words.next().is_some_and(|w| w.eq_ignore_ascii_case("frame"))
+    words
+        .next()
+        .is_some_and(|w| w.eq_ignore_ascii_case("frame"))
         && words
             .next()
             .is_some_and(|w| w.len() >= 4 && w.as_bytes()[..4].eq_ignore_ascii_case(b"time"))
@@ -490,7 +492,9 @@ mod tests {
         assert_eq!(header.joints[0].name, "mixamorig:Hips");
         assert_eq!(header.joints[1].name, "Spine 01");
         assert_eq!(header.joints[2].name, "Spine 01_EndSite");
-        let mut bytes = CANONICAL.replace("JOINT Spine", "JOINT Sp\u{1}ne").into_bytes();
+        let mut bytes = CANONICAL
+            .replace("JOINT Spine", "JOINT Sp\u{1}ne")
+            .into_bytes();
         let at = bytes.iter().position(|&b| b == 1).unwrap();
         bytes[at] = 0xEF; // Latin-1 ï, not UTF-8 on its own
         let (header, frames) = read_all(&bytes);

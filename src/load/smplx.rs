@@ -137,10 +137,7 @@ fn read_arrays<'a>(path: &'a Path, spec: &CorpusSpec) -> Result<Arrays<'a>, Load
                         .parse::<usize>()
                         .is_ok_and(|w| w <= MAX_TEXT_CHARS)
                     && header.shape.iter().product::<usize>() <= MAX_TEXT_ELEMENTS;
-                if let Some(strings) = is_text
-                    .then(|| npz.read(&name).ok()?.strings())
-                    .flatten()
-                {
+                if let Some(strings) = is_text.then(|| npz.read(&name).ok()?.strings()).flatten() {
                     text.insert(name, strings.join(", "));
                 }
             }

@@ -615,7 +615,10 @@ mod tests {
     #[test]
     fn end_sites_are_spelt_as_each_corpus_spells_them() {
         let trinity = Skeleton::new(BvhCorpus::Trinity).header();
-        let first = trinity.lines().position(|l| l.trim() == "End site").unwrap();
+        let first = trinity
+            .lines()
+            .position(|l| l.trim() == "End site")
+            .unwrap();
         assert_eq!(first + 1, 34);
         assert!(!trinity.contains("End Site"));
         for corpus in [BvhCorpus::Beat, BvhCorpus::Zeggs] {
