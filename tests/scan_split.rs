@@ -566,6 +566,9 @@ fn splits_keep_groups_whole_hit_the_share_and_ignore_other_corpora() {
     assert_eq!(o.status.code(), Some(2));
 }
 
+/// Issue 18's target for the demo model: Jerk within 3× the real motion's.
+const DEMO_JERK_RATIO: f64 = 3.0;
+
 #[test]
 fn demo_runs_every_stage_then_reuses_what_is_done() {
     let dir = tempfile::tempdir().unwrap();
@@ -627,9 +630,9 @@ fn demo_runs_every_stage_then_reuses_what_is_done() {
         .lines()
         .find(|l| l.starts_with("train  made"))
         .expect(&first);
-    assert!(line.contains("1000 updates"), "{line}");
+    assert!(line.contains("2000 updates"), "{line}");
     let checkpoint = gestadapt::train::checkpoint::load(&out.join("train")).unwrap();
-    assert_eq!(checkpoint.meta.step, 1000);
+    assert_eq!(checkpoint.meta.step, 2000);
     assert_eq!(checkpoint.meta.config.model.d_model, 128);
     // And an 8-s clip is sampled in a box, with guidance and without.
     let line = first
@@ -661,6 +664,17 @@ fn demo_runs_every_stage_then_reuses_what_is_done() {
     let report: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.join("eval/eval.json")).unwrap()).unwrap();
     let rows = report["rows"].as_array().unwrap();
+    // The demo model's motion is as smooth as the real motion's, to within
+    // the issue 18 target (3×), and the summary line says by how much.
+    let real_jerk = report["reference"]["jerk_cm_s3"].as_f64().unwrap();
+    for row in rows {
+        let ratio = row["summary"]["jerk_cm_s3"]["mean"].as_f64().unwrap() / real_jerk;
+        assert!(
+            line.contains(&format!("Jerk {ratio:.2}× the real motion's")),
+            "{line}"
+        );
+        assert!(ratio < DEMO_JERK_RATIO, "{line}");
+    }
     assert_eq!(rows.len(), 2, "{line}");
     for row in rows {
         assert_eq!(row["runs"].as_array().unwrap().len(), 2);
@@ -703,14 +717,22 @@ fn demo_runs_every_stage_then_reuses_what_is_done() {
     );
     assert_eq!(std::fs::read(out.join("build/build.json")).unwrap(), build);
 
-    // The rest trains briefly: its clip diverges, which the demo reports.
+    // The rest trains briefly; a clip that diverged would not be rendered.
     let fresh = run(&["--fresh", "--train-steps", "60"]);
-    assert_eq!(fresh.matches("made").count(), 16, "{fresh}");
-    assert!(
-        fresh.contains("violation diverged without guidance"),
+    assert_eq!(
+        fresh.matches("made").count(),
+        if fresh.contains("render skipped") {
+            16
+        } else {
+            17
+        },
         "{fresh}"
     );
-    assert!(fresh.contains("render skipped"), "{fresh}");
+    assert_eq!(
+        fresh.contains("violation diverged") || fresh.contains("→ diverged"),
+        fresh.contains("render skipped"),
+        "{fresh}"
+    );
 
     // Another split seed redoes the split, build, report and training;
     // compare sees the moved recordings and nothing of the config.

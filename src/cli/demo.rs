@@ -26,11 +26,10 @@ use super::synth::SYNTHETIC_MODEL;
 /// no corpus would have a test side, so the demo holds out 30 %.
 const DEMO_TEST_FRACTION: f64 = 0.3;
 
-/// Updates of the demo's `tiny` training run (about a minute on 2 cores):
-/// after 300 the samples of the demo clip still leave the data's range
-/// (clean estimates near 20 where features lie in [−1, 1]), which `sample`
-/// reports as a divergence; after 1,000 they stay inside.
-const DEMO_TRAIN_STEPS: u64 = 1000;
+/// Updates of the demo's `tiny` training run (about two minutes on 2
+/// cores, release): after 2,000 the test windows' motion it generates has
+/// 2.3× the real motion's Jerk (DDIM 20, measured while tuning the preset).
+const DEMO_TRAIN_STEPS: u64 = 2000;
 
 /// The demo's sampling box (lx, ux, ly, uy, lz, uz in arm lengths): about
 /// half the demo windows' median wrist envelope, so that the model's
@@ -380,8 +379,14 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
         } else {
             String::new()
         };
+        let jerk_ratio = r["summary"]["jerk_cm_s3"]["mean"]
+            .as_f64()
+            .zip(report["reference"]["jerk_cm_s3"].as_f64())
+            .map_or("—".to_string(), |(model, real)| {
+                format!("{:.2}", model / real)
+            });
         format!(
-            "G = {}: FGD {}, violation {} cm{note}",
+            "G = {}: FGD {}, Jerk {jerk_ratio}× the real motion's, violation {} cm{note}",
             r["guidance"].as_f64().unwrap_or(f64::NAN),
             mean("fgd"),
             mean("violation_cm")
@@ -484,6 +489,7 @@ fn train_tiny(build_dir: &Path, dir: &Path, steps: u64) -> anyhow::Result<()> {
         out: dir.to_path_buf(),
         config: Some(config),
         corpora: Vec::new(),
+        windows: None,
         resume: false,
         steps: None,
         stop_after: None,
