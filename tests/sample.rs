@@ -179,8 +179,8 @@ fn guidance_lowers_the_violation_on_the_same_seed() {
 }
 
 #[test]
-fn a_huge_guidance_is_reported_as_divergence_and_writes_no_motion() {
-    let test = "a_huge_guidance_is_reported_as_divergence_and_writes_no_motion";
+fn a_divergence_is_reported_and_writes_no_motion() {
+    let test = "a_divergence_is_reported_and_writes_no_motion";
     let Some(speech) = shared(test, SPEECH) else {
         return;
     };
@@ -199,8 +199,12 @@ fn a_huge_guidance_is_reported_as_divergence_and_writes_no_motion() {
             "2",
             "--sampler",
             "ddim",
-            "--guidance",
-            "1e7",
+            // A bound inside the features' own range: the first clean
+            // estimate checked reaches past it. (A huge G no longer
+            // diverges reliably: the x0-predicting `tiny` answers near the
+            // data whatever state the guidance pushes it to.)
+            "--divergence-bound",
+            "0.5",
         ],
     );
     assert_eq!(o.status.code(), Some(1));
@@ -208,7 +212,7 @@ fn a_huge_guidance_is_reported_as_divergence_and_writes_no_motion() {
     assert!(stderr.contains("diverged"), "{stderr}");
     let summary: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert!(
-        summary["diverged"].as_str().unwrap().contains("beyond ±10"),
+        summary["diverged"].as_str().unwrap().contains("beyond ±0.5"),
         "{summary}"
     );
     assert!(summary["violation_cm"].is_null());
