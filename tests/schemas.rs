@@ -255,7 +255,14 @@ fn trajectory_schema_matches_the_writer_and_the_summary() {
     // field fails here until the schema lists it.
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("out");
-    let demo = crate::common::gestadapt(&["demo", "--out", dir.path().join("d").to_str().unwrap()]);
+    // Only its retarget stage's motion is wanted: a short training run.
+    let demo = crate::common::gestadapt(&[
+        "demo",
+        "--out",
+        dir.path().join("d").to_str().unwrap(),
+        "--train-steps",
+        "60",
+    ]);
     assert!(demo.status.success());
     let motion = dir.path().join("d/retarget/motion.parquet");
     let summary = crate::common::json(&crate::common::gestadapt(&[

@@ -462,8 +462,9 @@ fn the_torch_dataset_script_reads_the_demo_build_without_torch() {
     }
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("demo");
+    // Only the demo's build is read: a short training run will do.
     let demo = Command::new(env!("CARGO_BIN_EXE_gestadapt"))
-        .args(["demo", "--out"])
+        .args(["demo", "--train-steps", "60", "--out"])
         .arg(&out)
         .output()
         .unwrap();
