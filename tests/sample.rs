@@ -212,7 +212,10 @@ fn a_divergence_is_reported_and_writes_no_motion() {
     assert!(stderr.contains("diverged"), "{stderr}");
     let summary: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert!(
-        summary["diverged"].as_str().unwrap().contains("beyond ±0.5"),
+        summary["diverged"]
+            .as_str()
+            .unwrap()
+            .contains("beyond ±0.5"),
         "{summary}"
     );
     assert!(summary["violation_cm"].is_null());

@@ -566,6 +566,11 @@ fn splits_keep_groups_whole_hit_the_share_and_ignore_other_corpora() {
     assert_eq!(o.status.code(), Some(2));
 }
 
+/// 1 when a demo run rendered its clip (a clip that diverged is not).
+fn rendered(output: &str) -> usize {
+    output.contains("render made") as usize
+}
+
 /// Issue 18's target for the demo model: Jerk within 3× the real motion's.
 const DEMO_JERK_RATIO: f64 = 3.0;
 
@@ -737,7 +742,11 @@ fn demo_runs_every_stage_then_reuses_what_is_done() {
     // Another split seed redoes the split, build, report and training;
     // compare sees the moved recordings and nothing of the config.
     let seeded = run(&["--seed", "7", "--train-steps", "60"]);
-    assert_eq!(seeded.matches("made").count(), 7, "{seeded}");
+    assert_eq!(
+        seeded.matches("made").count(),
+        7 + rendered(&seeded),
+        "{seeded}"
+    );
     let other = dir.path().join("other");
     std::fs::create_dir_all(&other).unwrap();
     let copy = Command::new("cp")
@@ -750,7 +759,11 @@ fn demo_runs_every_stage_then_reuses_what_is_done() {
         .unwrap();
     assert!(copy.success());
     let again = run(&["--seed", "1", "--train-steps", "60"]);
-    assert_eq!(again.matches("made").count(), 7, "{again}");
+    assert_eq!(
+        again.matches("made").count(),
+        7 + rendered(&again),
+        "{again}"
+    );
     let o = gestadapt(&[
         "compare",
         path_str(&out.join("build")),

@@ -8,8 +8,9 @@
 //!
 //! A run directory holds `checkpoint.safetensors`, `config.toml` (the
 //! resolved configuration, for reading) and `loss.jsonl` (one line per
-//! update: step, loss, learning rate, gradient norm, seconds; the first
-//! update's line and every checkpoint's also carry the [`probe`]'s
+//! update: step, loss, learning rate, gradient norm, seconds; the lines of
+//! the first update, every `checkpoint_every`-th and the last also carry
+//! the [`probe`]'s
 //! per-bucket figures on held-out windows).
 
 pub mod checkpoint;
@@ -499,7 +500,9 @@ pub fn train(options: &TrainOptions, on: &mut dyn FnMut(Event)) -> Result<Outcom
             "grad_norm": update.grad_norm,
             "seconds": tick.elapsed().as_secs_f64(),
         });
-        if step == 1 || checkpointing {
+        // On the run's own schedule, not at a --stop-after stop, so a
+        // stopped and resumed run logs what an uninterrupted one does.
+        if step == 1 || step % run.meta.config.train.checkpoint_every == 0 || step == steps {
             let buckets = probe.score(&run.model, &schedule)?;
             line["probe"] = serde_json::json!({
                 "split": probe.split,
