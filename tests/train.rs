@@ -359,7 +359,16 @@ fn a_run_stopped_or_killed_and_resumed_ends_bit_identical_to_an_uninterrupted_on
             "`{name}` differs after kill and resume at {at}"
         );
     }
-    assert_eq!(losses(&killed), losses(&whole));
+    // Its probes follow its own checkpoint_every (3), the whole run's 50;
+    // every update's loss, rate and gradient norm must agree.
+    let without_probes = |dir: &Path| -> Vec<serde_json::Value> {
+        let mut lines = losses(dir);
+        for line in &mut lines {
+            line.as_object_mut().unwrap().remove("probe");
+        }
+        lines
+    };
+    assert_eq!(without_probes(&killed), without_probes(&whole));
 }
 
 #[test]
