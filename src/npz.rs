@@ -526,13 +526,7 @@ impl NpzReader {
     /// compression, bad local header), [`NpzError::Entry`] for bad `.npy`
     /// content or a failed CRC check.
     pub fn read(&mut self, name: &str) -> Result<Array, NpzError> {
-        let Some(position) = self.names.iter().position(|n| n == name) else {
-            return Err(NpzError::Missing {
-                path: self.path.clone(),
-                entry: name.to_string(),
-                available: self.names.clone(),
-            });
-        };
+        let position = self.position(name)?;
         self.read_at(position)
     }
 
@@ -541,30 +535,33 @@ impl NpzReader {
     ///
     /// Errors: as [`NpzReader::read`], for the header alone.
     pub fn header(&mut self, name: &str) -> Result<NpyHeader, NpzError> {
-        let Some(position) = self.names.iter().position(|n| n == name) else {
-            return Err(NpzError::Missing {
-                path: self.path.clone(),
-                entry: name.to_string(),
-                available: self.names.clone(),
-            });
-        };
-        let name = &self.names[position];
-        let mut entry = self
-            .archive
-            .by_index(self.indices[position])
-            .map_err(|source| NpzError::ZipEntry {
-                path: self.path.clone(),
-                entry: name.clone(),
-                source,
-            })?;
-        read_npy_header(&mut entry).map_err(|kind| NpzError::Entry {
-            path: self.path.clone(),
-            entry: name.clone(),
-            kind,
-        })
+        let position = self.position(name)?;
+        self.with_entry(position, |entry| read_npy_header(entry))
     }
 
     fn read_at(&mut self, position: usize) -> Result<Array, NpzError> {
+        self.with_entry(position, |entry| read_npy(entry))
+    }
+
+    /// The index of `name`, or the error listing what the archive has.
+    fn position(&self, name: &str) -> Result<usize, NpzError> {
+        self.names
+            .iter()
+            .position(|n| n == name)
+            .ok_or_else(|| NpzError::Missing {
+                path: self.path.clone(),
+                entry: name.to_string(),
+                available: self.names.clone(),
+            })
+    }
+
+    /// Runs `decode` on the zip entry at `position`, naming the file and
+    /// the entry in its errors.
+    fn with_entry<T>(
+        &mut self,
+        position: usize,
+        decode: impl FnOnce(&mut zip::read::ZipFile<'_, BufReader<File>>) -> Result<T, NpyError>,
+    ) -> Result<T, NpzError> {
         let name = &self.names[position];
         let mut entry = self
             .archive
@@ -574,7 +571,7 @@ impl NpzReader {
                 entry: name.clone(),
                 source,
             })?;
-        read_npy(&mut entry).map_err(|kind| NpzError::Entry {
+        decode(&mut entry).map_err(|kind| NpzError::Entry {
             path: self.path.clone(),
             entry: name.clone(),
             kind,
