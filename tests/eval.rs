@@ -325,6 +325,16 @@ fn eval_reports_rows_and_runs_reruns_identically_and_swaps_boxes() {
         swapped["reference"]
     );
 
+    // Swapped audio: the real motion and its onsets stay (the reference
+    // row is unchanged), the generated motion is another one.
+    let mut heard = args.clone();
+    heard.extend(["--audio", "swap"]);
+    let heard = json(&eval(&heard));
+    assert_eq!((&report["audio"], &heard["audio"]), (&"own".into(), &"swap".into()));
+    assert_eq!(heard["reference"], report["reference"]);
+    let error = |r: &serde_json::Value| r["rows"][0]["runs"][0]["wrist_error_cm"].as_f64().unwrap();
+    assert_ne!(error(&heard), error(&report));
+
     // The Markdown table: a reference row and one row per G, grouped.
     let dir = tempfile::tempdir().unwrap();
     let mut md = common.to_vec();

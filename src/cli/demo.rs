@@ -351,6 +351,7 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
                 )
             },
             boxes: gestadapt::eval::Boxes::Reference,
+            audio: gestadapt::eval::Audio::Own,
             limit: None,
             seed: 0,
             batch: 64,

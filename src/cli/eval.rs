@@ -7,7 +7,7 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use clap::{Args, ValueEnum};
-use gestadapt::eval::{self, table, Boxes, EvalError, EvalOptions, Model, Report};
+use gestadapt::eval::{self, table, Audio, Boxes, EvalError, EvalOptions, Model, Report};
 use gestadapt::train::checkpoint;
 
 use super::sample::{check_guidance, sampler_settings, SamplerKind};
@@ -23,6 +23,15 @@ pub enum BoxesArg {
     Reference,
     /// The envelope of a window of another recording (the user study's
     /// unseen workspaces).
+    Swap,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum AudioArg {
+    /// Each window's own audio.
+    Own,
+    /// The audio of a window of another recording, BC still scored against
+    /// the window's own: shows whether the model listens.
     Swap,
 }
 
@@ -56,6 +65,9 @@ pub struct EvalArgs {
     pub steps: Option<usize>,
     #[arg(long, value_enum, default_value_t = BoxesArg::Reference)]
     pub boxes: BoxesArg,
+    /// Which audio each window is generated from.
+    #[arg(long, value_enum, default_value_t = AudioArg::Own)]
+    pub audio: AudioArg,
     /// Evaluate only N windows, spread evenly over the split.
     #[arg(long, value_name = "N")]
     pub limit: Option<usize>,
@@ -127,6 +139,10 @@ pub fn options(args: &EvalArgs) -> anyhow::Result<EvalOptions> {
         boxes: match args.boxes {
             BoxesArg::Reference => Boxes::Reference,
             BoxesArg::Swap => Boxes::Swap,
+        },
+        audio: match args.audio {
+            AudioArg::Own => Audio::Own,
+            AudioArg::Swap => Audio::Swap,
         },
         limit: args.limit,
         seed: args.seed,

@@ -59,6 +59,18 @@ pub enum Boxes {
     Swap,
 }
 
+/// Which audio each window is generated from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Audio {
+    /// The window's own.
+    Own,
+    /// That of a window of another recording (BC is still scored against
+    /// the window's own audio): a model that listens loses beat alignment
+    /// and moves away from the real motion.
+    Swap,
+}
+
 /// One model to evaluate.
 #[derive(Clone, Debug)]
 pub struct Model {
@@ -81,6 +93,7 @@ pub struct EvalOptions {
     /// The sampler; its `guidance` is replaced by each value above.
     pub settings: Settings,
     pub boxes: Boxes,
+    pub audio: Audio,
     /// Evaluate only this many windows, spread evenly over the split.
     pub limit: Option<usize>,
     pub seed: u64,
@@ -156,6 +169,7 @@ pub struct Report {
     pub shards: String,
     pub split: String,
     pub boxes: Boxes,
+    pub audio: Audio,
     pub windows: usize,
     /// Windows with at least one audio onset (those BC averages over).
     pub windows_with_onsets: usize,
@@ -168,10 +182,16 @@ pub struct Report {
 
 pub const SCHEMA_VERSION: &str = "gestadapt.eval/1";
 
+/// Random streams of the box and audio partners.
+const BOX_STREAM: u64 = 7;
+const AUDIO_STREAM: u64 = 11;
+
 /// A window with what every row reuses: its real motion, audio onsets and
 /// box.
 struct Prepared {
     entry: usize,
+    /// The entry whose audio the model hears.
+    audio_from: usize,
     workspace: [f64; 6],
     /// Onset times (s) within the target frames.
     onsets: Vec<f64>,
@@ -190,8 +210,14 @@ fn select(entries: &[Entry], limit: Option<usize>) -> Vec<usize> {
 /// entries in a seeded order, each taking the first one after it (going
 /// round) whose recording differs; `None` when the split has only one
 /// recording.
-fn swap_partners(entries: &[Entry], chosen: &[usize], seed: u64) -> Option<Vec<usize>> {
-    let order = Rng::new(seed).fork(7).permutation(entries.len());
+/// `stream` keeps the box and audio partners independent.
+fn swap_partners(
+    entries: &[Entry],
+    chosen: &[usize],
+    seed: u64,
+    stream: u64,
+) -> Option<Vec<usize>> {
+    let order = Rng::new(seed).fork(stream).permutation(entries.len());
     let mut place = vec![0usize; entries.len()];
     for (k, &e) in order.iter().enumerate() {
         place[e] = k;
@@ -331,32 +357,35 @@ pub fn evaluate(options: &EvalOptions, on: &mut dyn FnMut(Progress)) -> Result<R
         )));
     }
     let chosen = select(&split.entries, options.limit);
-    let partners = match options.boxes {
-        Boxes::Reference => chosen.clone(),
-        Boxes::Swap => swap_partners(&split.entries, &chosen, options.seed).ok_or_else(|| {
+    let partners = |swap: bool, what: &str, stream: u64| {
+        if !swap {
+            return Ok(chosen.clone());
+        }
+        swap_partners(&split.entries, &chosen, options.seed, stream).ok_or_else(|| {
             EvalError::Usage(format!(
-                "--boxes swap needs windows of at least two recordings in the {} split",
+                "--{what} swap needs windows of at least two recordings in the {} split",
                 options.split
             ))
-        })?,
+        })
     };
+    let box_partners = partners(options.boxes == Boxes::Swap, "boxes", BOX_STREAM)?;
+    let audio_partners = partners(options.audio == Audio::Swap, "audio", AUDIO_STREAM)?;
 
     // One pass over the real windows: onsets, reference scores, features.
     let mut prepared = Vec::with_capacity(chosen.len());
     let mut real_scores = Vec::with_capacity(chosen.len());
     let mut real_features = Vec::with_capacity(chosen.len());
-    for (chunk, boxes) in chosen
-        .chunks(options.batch)
-        .zip(partners.chunks(options.batch))
-    {
+    for (c, chunk) in chosen.chunks(options.batch).enumerate() {
         let ids: Vec<_> = chunk.iter().map(|&i| split.entries[i].id).collect();
         let windows = split.read(&ids)?;
-        for ((&entry, &partner), window) in chunk.iter().zip(boxes).zip(&windows) {
-            let workspace = split.entries[partner].envelope.map(f64::from);
+        for (k, (&entry, window)) in chunk.iter().zip(&windows).enumerate() {
+            let i = c * options.batch + k;
+            let workspace = split.entries[box_partners[i]].envelope.map(f64::from);
             let onsets = target_onsets(&window.audio);
             real_scores.push(score(&frames_of(&window.motion), &workspace, &onsets));
             prepared.push(Prepared {
                 entry,
+                audio_from: audio_partners[i],
                 workspace,
                 onsets,
             });
@@ -434,6 +463,7 @@ pub fn evaluate(options: &EvalOptions, on: &mut dyn FnMut(Progress)) -> Result<R
         shards: options.shards.display().to_string(),
         split: options.split.clone(),
         boxes: options.boxes,
+        audio: options.audio,
         windows: chosen.len(),
         windows_with_onsets: prepared.iter().filter(|p| !p.onsets.is_empty()).count(),
         sampler: match options.settings.method {
@@ -475,13 +505,20 @@ fn one_run(
         let tick = Instant::now();
         let ids: Vec<_> = chunk.iter().map(|p| split.entries[p.entry].id).collect();
         let windows = split.read(&ids)?;
+        let heard = if chunk.iter().all(|p| p.audio_from == p.entry) {
+            windows.iter().map(|w| w.audio.clone()).collect()
+        } else {
+            let ids: Vec<_> = chunk.iter().map(|p| split.entries[p.audio_from].id).collect();
+            split.read(&ids)?.into_iter().map(|w| w.audio).collect::<Vec<_>>()
+        };
         let requests = chunk
             .iter()
             .zip(&windows)
+            .zip(heard)
             .enumerate()
-            .map(|(k, (p, w))| Request {
+            .map(|(k, ((p, w), audio))| Request {
                 history: to_representation(&w.motion[..HISTORY * FEATURE_DIM], representation),
-                audio: w.audio.clone(),
+                audio,
                 workspace: p.workspace,
                 rng: root.fork((c * batch + k) as u64),
             })
@@ -597,14 +634,14 @@ mod tests {
             .map(|r| entry(r))
             .collect();
         let chosen: Vec<usize> = (0..6).collect();
-        let partners = swap_partners(&entries, &chosen, 3).unwrap();
+        let partners = swap_partners(&entries, &chosen, 3, BOX_STREAM).unwrap();
         for (&i, &j) in chosen.iter().zip(&partners) {
             assert_ne!(entries[i].recording, entries[j].recording, "{i} → {j}");
         }
         // Seeded: the same seed, the same partners; another seed, others.
-        assert_eq!(swap_partners(&entries, &chosen, 3).unwrap(), partners);
+        assert_eq!(swap_partners(&entries, &chosen, 3, BOX_STREAM).unwrap(), partners);
         let single: Vec<Entry> = (0..3).map(|_| entry("a")).collect();
-        assert!(swap_partners(&single, &[0, 1, 2], 3).is_none());
+        assert!(swap_partners(&single, &[0, 1, 2], 3, BOX_STREAM).is_none());
     }
 
     #[test]
