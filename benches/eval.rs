@@ -15,7 +15,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Instant;
 
-use gestadapt::eval::{evaluate, Boxes, EvalOptions, Model};
+use gestadapt::eval::{evaluate, Audio, Boxes, EvalOptions, Model};
 use gestadapt::sample::sampler::{Method, Settings, DEFAULT_GUIDANCE};
 
 fn main() {
@@ -55,6 +55,7 @@ fn main() {
             ..Settings::paper(500)
         },
         boxes: Boxes::Reference,
+        audio: Audio::Own,
         limit: None,
         seed: 0,
         batch: 64,
