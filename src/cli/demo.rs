@@ -26,10 +26,12 @@ use super::synth::SYNTHETIC_MODEL;
 /// no corpus would have a test side, so the demo holds out 30 %.
 const DEMO_TEST_FRACTION: f64 = 0.3;
 
-/// Updates of the demo's `tiny` training run (about two minutes on 2
-/// cores, release): after 2,000 the test windows' motion it generates has
-/// 2.3× the real motion's Jerk (DDIM 20, measured while tuning the preset).
-const DEMO_TRAIN_STEPS: u64 = 2000;
+/// Updates of the demo's `tiny` training run (about five minutes on 2
+/// cores, release, at 0.073 s an update). After 2,000 its motion on the
+/// test windows already has 2.5× the real motion's Jerk (DDIM 20), but on
+/// real speech it has 3.6–5.4×; after 4,000, 2.2× on the test windows and
+/// 1.8–2.5× on 20 s of each of two real BEAT speech files (docs/learning.md).
+const DEMO_TRAIN_STEPS: u64 = 4000;
 
 /// The demo's sampling box (lx, ux, ly, uy, lz, uz in arm lengths): about
 /// half the demo windows' median wrist envelope, so that the model's
