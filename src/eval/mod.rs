@@ -66,8 +66,8 @@ pub enum Audio {
     /// The window's own.
     Own,
     /// That of a window of another recording (BC is still scored against
-    /// the window's own audio): a model that listens loses beat alignment
-    /// and moves away from the real motion.
+    /// the window's own audio): the motion of a model that listens moves
+    /// away from the real motion (FGD, feature distance) and off its beats.
     Swap,
 }
 
