@@ -330,7 +330,10 @@ fn eval_reports_rows_and_runs_reruns_identically_and_swaps_boxes() {
     let mut heard = args.clone();
     heard.extend(["--audio", "swap"]);
     let heard = json(&eval(&heard));
-    assert_eq!((&report["audio"], &heard["audio"]), (&"own".into(), &"swap".into()));
+    assert_eq!(
+        (&report["audio"], &heard["audio"]),
+        (&"own".into(), &"swap".into())
+    );
     assert_eq!(heard["reference"], report["reference"]);
     let error = |r: &serde_json::Value| r["rows"][0]["runs"][0]["wrist_error_cm"].as_f64().unwrap();
     assert_ne!(error(&heard), error(&report));

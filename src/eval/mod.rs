@@ -508,8 +508,15 @@ fn one_run(
         let heard = if chunk.iter().all(|p| p.audio_from == p.entry) {
             windows.iter().map(|w| w.audio.clone()).collect()
         } else {
-            let ids: Vec<_> = chunk.iter().map(|p| split.entries[p.audio_from].id).collect();
-            split.read(&ids)?.into_iter().map(|w| w.audio).collect::<Vec<_>>()
+            let ids: Vec<_> = chunk
+                .iter()
+                .map(|p| split.entries[p.audio_from].id)
+                .collect();
+            split
+                .read(&ids)?
+                .into_iter()
+                .map(|w| w.audio)
+                .collect::<Vec<_>>()
         };
         let requests = chunk
             .iter()
@@ -639,7 +646,10 @@ mod tests {
             assert_ne!(entries[i].recording, entries[j].recording, "{i} → {j}");
         }
         // Seeded: the same seed, the same partners; another seed, others.
-        assert_eq!(swap_partners(&entries, &chosen, 3, BOX_STREAM).unwrap(), partners);
+        assert_eq!(
+            swap_partners(&entries, &chosen, 3, BOX_STREAM).unwrap(),
+            partners
+        );
         let single: Vec<Entry> = (0..3).map(|_| entry("a")).collect();
         assert!(swap_partners(&single, &[0, 1, 2], 3, BOX_STREAM).is_none());
     }
