@@ -26,8 +26,8 @@ use super::synth::SYNTHETIC_MODEL;
 /// no corpus would have a test side, so the demo holds out 30 %.
 const DEMO_TEST_FRACTION: f64 = 0.3;
 
-/// Updates of the demo's `tiny` training run (about five minutes on 2
-/// cores, release, at 0.073 s an update). After 2,000 its motion on the
+/// Updates of the demo's `tiny` training run (5 to 7 minutes on 2 cores,
+/// release, at the 0.073–0.099 s an update measured here). After 2,000 its motion on the
 /// test windows already has 2.5× the real motion's Jerk (DDIM 20), but on
 /// real speech it has 3.6–5.4×; after 4,000, 2.2× on the test windows and
 /// 1.8–2.5× on 20 s of each of two real BEAT speech files (docs/learning.md).
