@@ -46,9 +46,9 @@ use std::process::{Command, Stdio};
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
-use gestadapt::bvh::{BvhReader, LocalPose, PoseScratch};
-use gestadapt::load;
-use gestadapt::spec::CorpusSpec;
+use gestadapt_dataset::load;
+use gestadapt_dataset::spec::CorpusSpec;
+use gestadapt_formats::bvh::{BvhReader, LocalPose, PoseScratch};
 use serde_json::{json, Value};
 
 const BEAT_SAMPLE: &str = "samples/beat/2_scott_0_1_1.bvh_rot_vis_15fps.bvh";

@@ -15,8 +15,8 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Instant;
 
-use gestadapt::eval::{evaluate, Audio, Boxes, EvalOptions, Model};
-use gestadapt::sample::sampler::{Method, Settings, DEFAULT_GUIDANCE};
+use gestadapt_learning::eval::{evaluate, Audio, Boxes, EvalOptions, Model};
+use gestadapt_learning::sample::sampler::{Method, Settings, DEFAULT_GUIDANCE};
 
 fn main() {
     let args: Vec<String> = std::env::args()
@@ -31,7 +31,11 @@ fn main() {
     let runs: usize = args
         .get(1)
         .map_or(3, |r| r.parse().expect("RUNS is a number"));
-    if !demo.join("fgd").join(gestadapt::fgd::train::FILE).exists() {
+    if !demo
+        .join("fgd")
+        .join(gestadapt_learning::fgd::train::FILE)
+        .exists()
+    {
         eprintln!("making the demo in {}", demo.display());
         let status = Command::new(env!("CARGO_BIN_EXE_gestadapt"))
             .args(["-q", "demo", "--out"])
@@ -88,11 +92,11 @@ fn main() {
 /// Rendering the demo's two sampled 8-s clips side by side with their
 /// audio: drawing, and encoding the GIF.
 fn rendering(demo: &Path) {
-    use gestadapt::render::{render, write_gif, Clip, Layout};
+    use gestadapt_pictures::render::{render, write_gif, Clip, Layout};
     let clips: Vec<Clip> = ["guided", "unguided"]
         .iter()
         .filter_map(|name| {
-            let motion = gestadapt::motion_file::MotionFile::read(
+            let motion = gestadapt_dataset::motion_file::MotionFile::read(
                 &demo.join("sample").join(name).join("motion.parquet"),
             )
             .ok()?;
@@ -100,7 +104,7 @@ fn rendering(demo: &Path) {
                 .features
                 .iter()
                 .map(|f| {
-                    let p = gestadapt::features::decode(&f.map(f64::from));
+                    let p = gestadapt_dataset::features::decode(&f.map(f64::from));
                     std::array::from_fn(|j| [p[j].x, p[j].y, p[j].z])
                 })
                 .collect();
@@ -137,7 +141,7 @@ fn rendering(demo: &Path) {
 /// Our onsets and Fréchet distance against librosa's and scipy's on the
 /// same number of windows (the test split's audio; random 32-D features).
 fn side_by_side(root: &Path, build: &Path) {
-    let split = gestadapt::train::reader::Split::open(build, "test").expect("test split");
+    let split = gestadapt_learning::train::reader::Split::open(build, "test").expect("test split");
     let ids: Vec<_> = split.entries.iter().map(|e| e.id).collect();
     let windows = split.read(&ids).expect("test windows");
     let audio: Vec<Vec<f32>> = windows
@@ -147,10 +151,10 @@ fn side_by_side(root: &Path, build: &Path) {
     let began = Instant::now();
     let onsets: usize = audio
         .iter()
-        .map(|y| gestadapt::eval::onsets::onset_frames(y, 16_000).len())
+        .map(|y| gestadapt_learning::eval::onsets::onset_frames(y, 16_000).len())
         .sum();
     let ours_onsets = began.elapsed().as_secs_f64();
-    let mut rng = gestadapt::rng::Rng::new(0);
+    let mut rng = gestadapt_dataset::rng::Rng::new(0);
     let mut set = |shift: f64| -> Vec<Vec<f64>> {
         (0..audio.len().max(64))
             .map(|_| rng.normals(32).iter().map(|&v| v as f64 + shift).collect())
@@ -158,7 +162,7 @@ fn side_by_side(root: &Path, build: &Path) {
     };
     let (a, b) = (set(0.0), set(0.2));
     let began = Instant::now();
-    gestadapt::fgd::frechet_distance(&a, &b).expect("FGD");
+    gestadapt_learning::fgd::frechet_distance(&a, &b).expect("FGD");
     let ours_fgd = began.elapsed().as_secs_f64();
     println!(
         "  ours on the {} test windows: onsets {:.3} s ({onsets} onsets), Fréchet distance of {} × 32 features {:.4} s",

@@ -15,13 +15,13 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Instant;
 
-use gestadapt::load::load_segments;
-use gestadapt::motion_file::MotionFile;
-use gestadapt::retarget::profile::{Profile, RawProfile, HUMAN_ARM_M};
-use gestadapt::retarget::solve::{poses, Retargeter};
-use gestadapt::retarget::targets::{self, FrameTarget};
-use gestadapt::retarget::workspace::WorkspaceBox;
-use gestadapt::spec::CorpusSpec;
+use gestadapt_dataset::load::load_segments;
+use gestadapt_dataset::motion_file::MotionFile;
+use gestadapt_dataset::spec::CorpusSpec;
+use gestadapt_robots::profile::{Profile, RawProfile, HUMAN_ARM_M};
+use gestadapt_robots::solve::{poses, Retargeter};
+use gestadapt_robots::targets::{self, FrameTarget};
+use gestadapt_robots::workspace::WorkspaceBox;
 use nalgebra::Matrix3;
 
 const ROBOTS: [(&str, &str); 3] = [
@@ -256,7 +256,7 @@ fn peer_targets(
         .zip(&profile.velocity)
         .map(|(v, limit)| (v.name.clone(), serde_json::json!(limit)))
         .collect();
-    let arm = |a: &gestadapt::retarget::profile::RawArm| serde_json::json!({"elbow": a.elbow, "wrist": a.wrist, "palm": a.palm});
+    let arm = |a: &gestadapt_robots::profile::RawArm| serde_json::json!({"elbow": a.elbow, "wrist": a.wrist, "palm": a.palm});
     serde_json::json!({
         "robot": profile.name,
         "model": urdf,

@@ -16,15 +16,15 @@ use std::process::Command;
 use std::time::Instant;
 
 use candle_core::{DType, Device};
-use gestadapt::build::window::{AUDIO_SAMPLES, HISTORY};
-use gestadapt::model::config::Config;
-use gestadapt::model::data::Normaliser;
-use gestadapt::model::diffusion::Schedule;
-use gestadapt::model::network::Denoiser;
-use gestadapt::model::params::Params;
-use gestadapt::rng::Rng;
-use gestadapt::sample::guidance::WristDecoder;
-use gestadapt::sample::sampler::{Method, Process, Request, Sampler, Settings};
+use gestadapt_dataset::build::window::{AUDIO_SAMPLES, HISTORY};
+use gestadapt_dataset::rng::Rng;
+use gestadapt_learning::model::config::Config;
+use gestadapt_learning::model::data::Normaliser;
+use gestadapt_learning::model::diffusion::Schedule;
+use gestadapt_learning::model::network::Denoiser;
+use gestadapt_learning::model::params::Params;
+use gestadapt_learning::sample::guidance::WristDecoder;
+use gestadapt_learning::sample::sampler::{Method, Process, Request, Sampler, Settings};
 
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);

@@ -12,11 +12,11 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Instant;
 
-use gestadapt::build::config::BuildConfig;
-use gestadapt::build::recording::RecordingReport;
-use gestadapt::build::window::{Funnel, Window, AUDIO_SAMPLES, HISTORY, STORED};
-use gestadapt::build::{assemble, BuildJson};
-use gestadapt::features::FEATURE_DIM;
+use gestadapt_dataset::build::config::BuildConfig;
+use gestadapt_dataset::build::recording::RecordingReport;
+use gestadapt_dataset::build::window::{Funnel, Window, AUDIO_SAMPLES, HISTORY, STORED};
+use gestadapt_dataset::build::{assemble, BuildJson};
+use gestadapt_dataset::features::FEATURE_DIM;
 
 const CORPORA: [&str; 6] = [
     "beat",

@@ -12,13 +12,13 @@ use std::process::Command;
 use std::time::Instant;
 
 use candle_core::{DType, Device, Tensor};
-use gestadapt::build::window::{AUDIO_SAMPLES, HISTORY, TARGET};
-use gestadapt::model::config::Config;
-use gestadapt::model::diffusion;
-use gestadapt::model::network::{Denoiser, Inputs};
-use gestadapt::model::params::Params;
-use gestadapt::rng::Rng;
-use gestadapt::train::optimizer::AdamW;
+use gestadapt_dataset::build::window::{AUDIO_SAMPLES, HISTORY, TARGET};
+use gestadapt_dataset::rng::Rng;
+use gestadapt_learning::model::config::Config;
+use gestadapt_learning::model::diffusion;
+use gestadapt_learning::model::network::{Denoiser, Inputs};
+use gestadapt_learning::model::params::Params;
+use gestadapt_learning::train::optimizer::AdamW;
 
 const BATCH: usize = 16;
 
@@ -116,7 +116,7 @@ fn main() {
         presets = vec!["tiny", "paper"];
     }
     // As `gestadapt train` does.
-    gestadapt::train::keep_freed_memory();
+    gestadapt_learning::train::keep_freed_memory();
     let threads = candle_core::utils::get_num_threads();
     println!(
         "train bench: one update at batch {BATCH}, median of {repeats} after a warm-up, {threads} threads, gestadapt {}",

@@ -3,8 +3,8 @@
 
 use std::path::{Path, PathBuf};
 
-use gestadapt::load::load;
-use gestadapt::spec::CorpusSpec;
+use gestadapt_dataset::load::load;
+use gestadapt_dataset::spec::CorpusSpec;
 
 use crate::synthetic::{human, write_bvh};
 
@@ -246,7 +246,8 @@ fn inspect_reports_a_missing_joint_instead_of_failing() {
         good_take().replace("LeftHandThumb3", "LeftHandThumbTip"),
     );
     let report =
-        gestadapt::inspect::inspect(&path, Some(&CorpusSpec::find("beat").unwrap()), None).unwrap();
+        gestadapt_dataset::inspect::inspect(&path, Some(&CorpusSpec::find("beat").unwrap()), None)
+            .unwrap();
     assert_eq!(report.joints_found.len(), 37);
     assert_eq!(report.joints_missing.len(), 1);
     assert_eq!(

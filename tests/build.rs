@@ -6,10 +6,10 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-use gestadapt::audio::{write_wav, SampleFormat};
-use gestadapt::build::window::{AUDIO_SAMPLES, STORED};
-use gestadapt::build::BuildJson;
-use gestadapt::features::FEATURE_DIM;
+use gestadapt_dataset::audio::{write_wav, SampleFormat};
+use gestadapt_dataset::build::window::{AUDIO_SAMPLES, STORED};
+use gestadapt_dataset::build::BuildJson;
+use gestadapt_dataset::features::FEATURE_DIM;
 
 use crate::common::{build_args, gestadapt, json, prepare, python_has, s};
 

@@ -1,12 +1,12 @@
-//! The unified skeleton written as BVH (`gestadapt::bvh::unified`) from real
+//! The unified skeleton written as BVH (`gestadapt_dataset::unified_bvh`) from real
 //! motion, read back by an independent reader: bvhio, through
 //! `scripts/bvh_fk_oracle.py`.
 
-use gestadapt::bvh::unified::{bvh_joint_of, write, CM_PER_M, LINK_JOINTS};
-use gestadapt::features::{decode, Joints};
-use gestadapt::load::load;
-use gestadapt::skeleton::{JOINT_COUNT, JOINT_NAMES};
-use gestadapt::spec::CorpusSpec;
+use gestadapt_dataset::features::{decode, Joints};
+use gestadapt_dataset::load::load;
+use gestadapt_dataset::skeleton::{JOINT_COUNT, JOINT_NAMES};
+use gestadapt_dataset::spec::CorpusSpec;
+use gestadapt_dataset::unified_bvh::{bvh_joint_of, write, CM_PER_M, LINK_JOINTS};
 
 use crate::common::{oracle_positions, python_has, shared, BEAT_SAMPLE};
 use crate::samples::all_world_positions;

@@ -4,8 +4,8 @@
 use std::path::Path;
 use std::process::Command;
 
-use gestadapt::features::decode;
-use gestadapt::motion_file::MotionFile;
+use gestadapt_dataset::features::decode;
+use gestadapt_dataset::motion_file::MotionFile;
 
 use crate::common::{gestadapt, json, python_has, shared, BEAT_SAMPLE, ZEGGS_SAMPLE};
 

@@ -8,56 +8,7 @@ pub const BEAT_SAMPLE: &str = "samples/beat/2_scott_0_1_1.bvh_rot_vis_15fps.bvh"
 pub const ZEGGS_SAMPLE: &str = "samples/zeggs/067_Speech_2_x_1_0.unifiedgesture_tposed_30fps.bvh";
 pub const TRINITY_SKELETON: &str = "samples/trinity/skeleton_genea2020_trinity.json";
 
-fn required() -> bool {
-    std::env::var("GESTADAPT_REQUIRE_SHARED").is_ok_and(|v| v == "1")
-}
-
-/// Skips the calling test (or fails it under `GESTADAPT_REQUIRE_SHARED=1`).
-pub fn skip(test: &str, why: &str) {
-    if required() {
-        panic!("{test}: {why}, and GESTADAPT_REQUIRE_SHARED=1");
-    }
-    eprintln!("SKIPPED {test}: {why}");
-}
-
-/// The crate's root directory.
-pub fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
-
-/// A file under `../shared` (or `$GESTADAPT_SHARED`), or `None` after a loud skip.
-pub fn shared(test: &str, relative: &str) -> Option<PathBuf> {
-    let base = std::env::var_os("GESTADAPT_SHARED")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| root().join("../shared"));
-    let path = base.join(relative);
-    if path.exists() {
-        Some(path)
-    } else {
-        skip(test, &format!("{} is absent", path.display()));
-        None
-    }
-}
-
-/// True when `python3` can import every module; otherwise a loud skip.
-pub fn python_has(test: &str, modules: &[&str]) -> bool {
-    let code = modules
-        .iter()
-        .map(|m| format!("import {m}"))
-        .collect::<Vec<_>>()
-        .join("; ");
-    let ok = Command::new("python3")
-        .args(["-c", &code])
-        .output()
-        .is_ok_and(|o| o.status.success());
-    if !ok {
-        skip(
-            test,
-            &format!("python3 cannot import {}", modules.join(", ")),
-        );
-    }
-    ok
-}
+pub use gestadapt_testkit::{python_has, root, shared, skip};
 
 /// Runs the `gestadapt` binary.
 pub fn gestadapt(args: &[&str]) -> Output {
@@ -119,7 +70,7 @@ pub fn prepare(dir: &Path, minutes: &str) -> (Vec<PathBuf>, PathBuf, PathBuf) {
         "--json",
     ]));
     let mut scans = Vec::new();
-    for corpus in gestadapt::spec::builtin_names() {
+    for corpus in gestadapt_dataset::spec::builtin_names() {
         let table = dir.join(format!("{corpus}.csv"));
         let o = gestadapt(&[
             "-q",

@@ -7,9 +7,9 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::OnceLock;
 
-use gestadapt::eval::onsets;
-use gestadapt::fgd::{frechet_distance, Extractor};
-use gestadapt::rng::Rng;
+use gestadapt_dataset::rng::Rng;
+use gestadapt_learning::eval::onsets;
+use gestadapt_learning::fgd::{frechet_distance, Extractor};
 
 use crate::common::{gestadapt, json, python_has, root, s, shared};
 
@@ -92,7 +92,7 @@ fn onsets_agree_with_librosa_frame_for_frame_on_the_beat_speech() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let oracle: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     for (wav, expected) in wavs.iter().zip(oracle["files"].as_array().unwrap()) {
-        let audio = gestadapt::audio::load_16k(wav).unwrap();
+        let audio = gestadapt_dataset::audio::load_16k(wav).unwrap();
         assert_eq!(expected["sample_rate"], 16000);
         let frames = onsets::onset_frames(&audio.samples, 16_000);
         let want: Vec<usize> = expected["frames"]
@@ -182,7 +182,7 @@ fn train_fgd_is_deterministic_and_never_overwrites_an_extractor() {
     let args = train_fgd_args(&out);
     let o = gestadapt(&args);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let file = gestadapt::fgd::train::FILE;
+    let file = gestadapt_learning::fgd::train::FILE;
     assert_eq!(
         std::fs::read(dir.join(file)).unwrap(),
         std::fs::read(out.join(file)).unwrap(),
@@ -196,7 +196,8 @@ fn train_fgd_is_deterministic_and_never_overwrites_an_extractor() {
     // The frozen extractor: a set against itself is at distance 0, and a
     // motion set against the same motion frozen in its first frame is not.
     let extractor = Extractor::load(dir).unwrap();
-    let split = gestadapt::train::reader::Split::open(crate::train::fixture(), "test").unwrap();
+    let split =
+        gestadapt_learning::train::reader::Split::open(crate::train::fixture(), "test").unwrap();
     let ids: Vec<_> = split.entries.iter().map(|e| e.id).collect();
     let windows = split.read(&ids).unwrap();
     let motion: Vec<&[f32]> = windows.iter().map(|w| w.motion.as_slice()).collect();
@@ -383,9 +384,10 @@ fn eval_marks_diverged_rows_and_refuses_bad_input() {
 
 /// A motion file of one test window of the fixture's build.
 fn window_motion(index: usize, path: &Path) {
-    let split = gestadapt::train::reader::Split::open(crate::train::fixture(), "test").unwrap();
+    let split =
+        gestadapt_learning::train::reader::Split::open(crate::train::fixture(), "test").unwrap();
     let window = &split.read(&[split.entries[index].id]).unwrap()[0];
-    let motion = gestadapt::motion_file::MotionFile {
+    let motion = gestadapt_dataset::motion_file::MotionFile {
         fps: 15.0,
         corpus: "beat".into(),
         source_file: format!("window{index}"),
@@ -444,7 +446,7 @@ fn render_draws_motions_side_by_side_as_a_gif_with_anonymised_labels() {
             summary["height"].as_u64().unwrap()
         )
     );
-    let layout = gestadapt::render::Layout::default();
+    let layout = gestadapt_pictures::render::Layout::default();
     assert_eq!(w, 2 * layout.column_px() as u64);
     let mut frames = 0;
     while decoder.read_next_frame().unwrap().is_some() {

@@ -8,13 +8,13 @@ use std::fs::File;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-use gestadapt::array::{Array, ArrayData};
-use gestadapt::bvh::BvhReader;
-use gestadapt::load::load;
-use gestadapt::npz::{write_npz, Compression, NpzReader};
-use gestadapt::smplx::write_synthetic_model;
-use gestadapt::spec::CorpusSpec;
-use gestadapt::synth::{synthesise_bvh_corpora, synthesise_smplx_corpora, SynthConfig};
+use gestadapt_dataset::load::load;
+use gestadapt_dataset::smplx::write_synthetic_model;
+use gestadapt_dataset::spec::CorpusSpec;
+use gestadapt_formats::array::{Array, ArrayData};
+use gestadapt_formats::bvh::BvhReader;
+use gestadapt_formats::npz::{write_npz, Compression, NpzReader};
+use gestadapt_synth::{synthesise_bvh_corpora, synthesise_smplx_corpora, SynthConfig};
 use zip::write::SimpleFileOptions;
 use zip::ZipWriter;
 
@@ -188,7 +188,7 @@ fn inspect_shows_the_string_members_and_warns_when_the_gender_disagrees() {
         ("model".to_string(), "smplx2020".to_string()),
     ];
     // Guessed corpus, spec default model (absent; its name says neutral).
-    let report = gestadapt::inspect::inspect(&path, None, None).unwrap();
+    let report = gestadapt_dataset::inspect::inspect(&path, None, None).unwrap();
     assert_eq!(report.corpus, "beat2");
     assert_eq!(
         report.text_members.into_iter().collect::<Vec<_>>(),
@@ -203,7 +203,8 @@ fn inspect_shows_the_string_members_and_warns_when_the_gender_disagrees() {
     ];
     for (name, disagrees) in cases {
         let model = model_named(dir.path(), name);
-        let report = gestadapt::inspect::inspect(&path, Some(&beat2_spec(&model)), None).unwrap();
+        let report =
+            gestadapt_dataset::inspect::inspect(&path, Some(&beat2_spec(&model)), None).unwrap();
         let want: Vec<String> = disagrees
             .map(|g| {
                 format!(
@@ -219,12 +220,12 @@ fn inspect_shows_the_string_members_and_warns_when_the_gender_disagrees() {
     }
     // A model whose own `gender` member says female, whatever its name.
     let renamed = dir.path().join("body.npz");
-    let mut entries = gestadapt::npz::read_npz(model_named(dir.path(), "tmp.npz")).unwrap();
+    let mut entries = gestadapt_formats::npz::read_npz(model_named(dir.path(), "tmp.npz")).unwrap();
     entries.push(("gender".into(), text("female")));
     let refs: Vec<(&str, &Array)> = entries.iter().map(|(n, a)| (n.as_str(), a)).collect();
     write_npz(&renamed, &refs, Compression::Stored).unwrap();
     assert_eq!(
-        gestadapt::load::smplx::model_gender(&renamed).as_deref(),
+        gestadapt_dataset::load::smplx::model_gender(&renamed).as_deref(),
         Some("female")
     );
 }
@@ -271,7 +272,7 @@ fn synthetic_corpora_carry_the_real_format_quirks() {
 }
 
 /// Every frame of a BVH file, and its header.
-fn read_bvh(path: &Path) -> (gestadapt::bvh::Header, Vec<Vec<f64>>) {
+fn read_bvh(path: &Path) -> (gestadapt_formats::bvh::Header, Vec<Vec<f64>>) {
     let mut reader = BvhReader::open(path).unwrap_or_else(|e| panic!("{e}"));
     let mut frames = Vec::new();
     let mut values = vec![0.0; reader.header().channel_count];

@@ -1,11 +1,13 @@
 //! The 123-D round trip on real takes (the paper's < 0.6° palm figure) and a
 //! seeded property test on invented poses.
 
-use gestadapt::check::check_representation;
-use gestadapt::features::{bone_directions, decode, encode, palm_frame, Joints, FEATURE_DIM};
-use gestadapt::load::load;
-use gestadapt::skeleton::{Side, JOINT_COUNT, PARENTS};
-use gestadapt::spec::CorpusSpec;
+use gestadapt_dataset::check::check_representation;
+use gestadapt_dataset::features::{
+    bone_directions, decode, encode, palm_frame, Joints, FEATURE_DIM,
+};
+use gestadapt_dataset::load::load;
+use gestadapt_dataset::skeleton::{Side, JOINT_COUNT, PARENTS};
+use gestadapt_dataset::spec::CorpusSpec;
 use nalgebra::{Matrix3, Vector3};
 
 use crate::common::{shared, BEAT_SAMPLE, ZEGGS_SAMPLE};
@@ -81,7 +83,7 @@ fn seeded_random_poses_round_trip() {
         for j in 1..JOINT_COUNT {
             let p = PARENTS[j].unwrap();
             let length = (decoded[j] - decoded[p]).norm();
-            assert!((length - gestadapt::skeleton::CANONICAL_LENGTH_M[j]).abs() < 1e-12);
+            assert!((length - gestadapt_dataset::skeleton::CANONICAL_LENGTH_M[j]).abs() < 1e-12);
             let (a, b) = (
                 (pose[j] - pose[p]).normalize(),
                 (decoded[j] - decoded[p]).normalize(),

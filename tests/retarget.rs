@@ -6,11 +6,11 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use gestadapt::features::FEATURE_DIM;
-use gestadapt::motion_file::MotionFile;
-use gestadapt::retarget::kinematics::Pose;
-use gestadapt::retarget::profile::{Profile, RawProfile, DEMO_URDF};
-use gestadapt::retarget::solve::poses;
+use gestadapt_dataset::features::FEATURE_DIM;
+use gestadapt_dataset::motion_file::MotionFile;
+use gestadapt_robots::kinematics::Pose;
+use gestadapt_robots::profile::{Profile, RawProfile, DEMO_URDF};
+use gestadapt_robots::solve::poses;
 use nalgebra::{Matrix3, Vector3};
 
 use crate::common::{gestadapt, json, python_has, root, shared, BEAT_SAMPLE, ZEGGS_SAMPLE};

@@ -11,8 +11,8 @@
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
-use gestadapt::features::decode;
-use gestadapt::motion_file::MotionFile;
+use gestadapt_dataset::features::decode;
+use gestadapt_dataset::motion_file::MotionFile;
 
 use crate::bvh_export::worst_error_m;
 use crate::common::{gestadapt, json, oracle_positions, python_has, s, shared};

@@ -2,9 +2,9 @@
 
 use std::path::Path;
 
-use gestadapt::bvh::{BvhReader, Header, LocalPose, PoseScratch};
-use gestadapt::load::load;
-use gestadapt::spec::CorpusSpec;
+use gestadapt_dataset::load::load;
+use gestadapt_dataset::spec::CorpusSpec;
+use gestadapt_formats::bvh::{BvhReader, Header, LocalPose, PoseScratch};
 use nalgebra::Vector3;
 
 use crate::common::{shared, BEAT_SAMPLE, ZEGGS_SAMPLE};

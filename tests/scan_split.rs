@@ -7,10 +7,10 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use gestadapt::audio::{write_wav, SampleFormat};
-use gestadapt::scan::{Row, Status};
-use gestadapt::spec::layout::OfficialLabel;
-use gestadapt::split::{Side, SplitRow};
+use gestadapt_dataset::audio::{write_wav, SampleFormat};
+use gestadapt_dataset::scan::{Row, Status};
+use gestadapt_dataset::spec::layout::OfficialLabel;
+use gestadapt_dataset::split::{Side, SplitRow};
 
 use crate::common::{gestadapt, json, python_has, shared};
 
@@ -35,7 +35,7 @@ fn scan(corpus: &str, root: &Path, out: &Path) -> (serde_json::Value, Vec<Row>) 
         path_str(out),
         "--json",
     ]));
-    (summary, gestadapt::table::read(out).unwrap())
+    (summary, gestadapt_dataset::table::read(out).unwrap())
 }
 
 fn by_id(rows: &[Row]) -> BTreeMap<&str, &Row> {
@@ -410,7 +410,7 @@ fn official_splits_come_from_tables_and_a_missing_table_is_a_warning() {
         "--json",
     ]);
     let summary = json(&o);
-    let split: Vec<SplitRow> = gestadapt::table::read(&out).unwrap();
+    let split: Vec<SplitRow> = gestadapt_dataset::table::read(&out).unwrap();
     for row in &split {
         let expected = if row.corpus == "zeggs" {
             Side::Test
@@ -469,7 +469,7 @@ fn fake_scan(path: &Path, corpus: &str, n: usize, mirrored: bool) {
         status: Status::Skipped,
         ..rows[0].clone()
     });
-    gestadapt::table::write(&rows, path).unwrap();
+    gestadapt_dataset::table::write(&rows, path).unwrap();
 }
 
 fn split_sides(scans: &[&Path], out: &Path, extra: &[&str]) -> BTreeMap<String, (String, Side)> {
@@ -479,7 +479,7 @@ fn split_sides(scans: &[&Path], out: &Path, extra: &[&str]) -> BTreeMap<String, 
     args.extend(extra);
     let o = gestadapt(&args);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let rows: Vec<SplitRow> = gestadapt::table::read(out).unwrap();
+    let rows: Vec<SplitRow> = gestadapt_dataset::table::read(out).unwrap();
     rows.into_iter()
         .map(|r| (r.id, (r.group, r.split)))
         .collect()
@@ -593,9 +593,9 @@ fn demo_runs_every_stage_then_reuses_what_is_done() {
         "BEAT's corrupt take: {first}"
     );
     let split = std::fs::read(out.join("split.csv")).unwrap();
-    let rows: Vec<SplitRow> = gestadapt::table::read(&out.join("split.csv")).unwrap();
+    let rows: Vec<SplitRow> = gestadapt_dataset::table::read(&out.join("split.csv")).unwrap();
     assert_eq!(rows.len(), 17);
-    for corpus in gestadapt::spec::builtin_names() {
+    for corpus in gestadapt_dataset::spec::builtin_names() {
         assert!(out.join("scans").join(format!("{corpus}.csv")).is_file());
     }
 
@@ -636,7 +636,7 @@ fn demo_runs_every_stage_then_reuses_what_is_done() {
         .find(|l| l.starts_with("train  made"))
         .expect(&first);
     assert!(line.contains("4000 updates"), "{line}");
-    let checkpoint = gestadapt::train::checkpoint::load(&out.join("train")).unwrap();
+    let checkpoint = gestadapt_learning::train::checkpoint::load(&out.join("train")).unwrap();
     assert_eq!(checkpoint.meta.step, 4000);
     assert_eq!(checkpoint.meta.config.model.d_model, 128);
     // And an 8-s clip is sampled in a box, with guidance and without.

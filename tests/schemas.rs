@@ -1,9 +1,9 @@
 //! `schemas/` is an export of the code's tables; these tests keep them equal.
 //! Run with `GESTADAPT_BLESS=1` to rewrite the files after a deliberate change.
 
-use gestadapt::features::{dimension_names, FEATURE_DIM};
-use gestadapt::motion_file::{arrow_schema, SCHEMA_VERSION};
-use gestadapt::skeleton::{CANONICAL_LENGTH_M, JOINT_NAMES, PARENTS};
+use gestadapt_dataset::features::{dimension_names, FEATURE_DIM};
+use gestadapt_dataset::motion_file::{arrow_schema, SCHEMA_VERSION};
+use gestadapt_dataset::skeleton::{CANONICAL_LENGTH_M, JOINT_NAMES, PARENTS};
 use serde_json::json;
 
 use crate::common::root;
@@ -100,7 +100,7 @@ fn motion_file_schema_matches_the_writer() {
 fn header_of<T: serde::Serialize>(row: T) -> Vec<String> {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("t.csv");
-    gestadapt::table::write(&[row], &path).unwrap();
+    gestadapt_dataset::table::write(&[row], &path).unwrap();
     let text = std::fs::read_to_string(&path).unwrap();
     text.lines()
         .next()
@@ -126,7 +126,7 @@ fn columns(header: &[String], columns: &[(&str, &str, &str)]) -> Vec<serde_json:
 
 #[test]
 fn scan_table_schema_matches_the_writer() {
-    use gestadapt::scan::{Row, Status};
+    use gestadapt_dataset::scan::{Row, Status};
     let header = header_of(Row::new("id".into(), "corpus", Status::Ok, "m".into()));
     let columns = columns(
         &header,
@@ -164,7 +164,7 @@ fn scan_table_schema_matches_the_writer() {
 
 #[test]
 fn split_table_schema_matches_the_writer() {
-    use gestadapt::split::{Side, SplitRow};
+    use gestadapt_dataset::split::{Side, SplitRow};
     let header = header_of(SplitRow {
         id: String::new(),
         corpus: String::new(),
@@ -208,7 +208,7 @@ fn split_table_schema_matches_the_writer() {
 
 #[test]
 fn shard_schema_matches_the_writer() {
-    let schema = gestadapt::build::shard::arrow_schema();
+    let schema = gestadapt_dataset::build::shard::arrow_schema();
     let meanings = [
         ("corpus", "the corpus spec's name"),
         ("recording", "recording id (schemas/scan-csv.json)"),
@@ -234,7 +234,7 @@ fn shard_schema_matches_the_writer() {
     check(
         "shard.json",
         json!({
-            "schema": gestadapt::build::shard::SCHEMA_VERSION,
+            "schema": gestadapt_dataset::build::shard::SCHEMA_VERSION,
             "description": "one Parquet row per window (zstd; row groups of row_group_rows windows); train/shard-NNNNN.parquet and test/shard-NNNNN.parquet under the build directory, listed with rows and sha256 in build.json; shard k of a split holds that split's windows [k*R, (k+1)*R) in recording-id order, R = shard_mb*1e6/90128",
             "columns": columns,
             "metadata": metadata,
@@ -250,7 +250,7 @@ fn shard_schema_matches_the_writer() {
 
 #[test]
 fn trajectory_schema_matches_the_writer_and_the_summary() {
-    use gestadapt::retarget::output::{FILES, SCHEMA_VERSION};
+    use gestadapt_robots::output::{FILES, SCHEMA_VERSION};
     // The summary's fields, read off a real run on the demo robot, so a new
     // field fails here until the schema lists it.
     let dir = tempfile::tempdir().unwrap();
@@ -297,7 +297,7 @@ fn trajectory_schema_matches_the_writer_and_the_summary() {
 
 #[test]
 fn checkpoint_schema_matches_a_real_run() {
-    use gestadapt::train::checkpoint::{FILE, SCHEMA_VERSION};
+    use gestadapt_learning::train::checkpoint::{FILE, SCHEMA_VERSION};
     // Field names read off a real two-update run, so a new field fails
     // here until the schema lists it.
     let dir = tempfile::tempdir().unwrap();

@@ -5,13 +5,13 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use gestadapt::array::{Array, ArrayData};
-use gestadapt::features::encode;
-use gestadapt::load::load;
-use gestadapt::npz::{read_npz, write_npz, Compression};
-use gestadapt::pickle;
-use gestadapt::smplx::write_synthetic_model;
-use gestadapt::spec::CorpusSpec;
+use gestadapt_dataset::features::encode;
+use gestadapt_dataset::load::load;
+use gestadapt_dataset::smplx::write_synthetic_model;
+use gestadapt_dataset::spec::CorpusSpec;
+use gestadapt_formats::array::{Array, ArrayData};
+use gestadapt_formats::npz::{read_npz, write_npz, Compression};
+use gestadapt_formats::pickle;
 use nalgebra::{Rotation3, Vector3};
 
 use crate::common::{python_has, shared};
@@ -93,9 +93,9 @@ fn show_sample_converts_to_150_frames_with_the_spine_up() {
 /// Two frames: the rest pose, then only the left elbow (joint 18) bent −90°
 /// about +Y. Known answer: the forearm, along +X at rest, turns to +Z
 /// (forward), R_y(−90°)·x̂ = ẑ; the upper arm and everything above the elbow stay.
-fn assert_elbow_answer(frames: &[gestadapt::features::Joints]) {
+fn assert_elbow_answer(frames: &[gestadapt_dataset::features::Joints]) {
     let (rest, bent) = (&frames[0], &frames[1]);
-    let forearm = |j: &gestadapt::features::Joints| (j[6] - j[4]).normalize();
+    let forearm = |j: &gestadapt_dataset::features::Joints| (j[6] - j[4]).normalize();
     let expected = Rotation3::from_axis_angle(&Vector3::y_axis(), -std::f64::consts::FRAC_PI_2)
         * forearm(rest);
     assert!(
@@ -142,7 +142,7 @@ fn beat2_npz_pose_in_smplx_order_gives_the_known_answer() {
     let take = load(&path, &spec, None).unwrap();
     assert_eq!(
         take.frame_rate.source,
-        gestadapt::resample::FpsSource::Header
+        gestadapt_dataset::resample::FpsSource::Header
     );
     assert_elbow_answer(&take.recording_frames());
 }
@@ -281,7 +281,7 @@ fn inspect_tells_the_smplx_corpora_apart_without_a_model() {
         Compression::Stored,
     )
     .unwrap();
-    let report = gestadapt::inspect::inspect(&beat2, None, None).unwrap();
+    let report = gestadapt_dataset::inspect::inspect(&beat2, None, None).unwrap();
     assert_eq!(
         (
             report.corpus.as_str(),
@@ -292,7 +292,7 @@ fn inspect_tells_the_smplx_corpora_apart_without_a_model() {
         ("beat2", true, 4, 2)
     );
     if let Some(pkl) = shared(test, SHOW_SAMPLE) {
-        let report = gestadapt::inspect::inspect(&pkl, None, None).unwrap();
+        let report = gestadapt_dataset::inspect::inspect(&pkl, None, None).unwrap();
         assert_eq!(
             (report.corpus.as_str(), report.frames, report.frames_15hz),
             ("show", 300, 150)
@@ -303,14 +303,14 @@ fn inspect_tells_the_smplx_corpora_apart_without_a_model() {
     }
     let streamer = dir.path().join("000_010.pkl");
     assert!(write_show_pickle(&streamer, 50, 25.0, "0.0 * t", 45));
-    let report = gestadapt::inspect::inspect(&streamer, None, None).unwrap();
+    let report = gestadapt_dataset::inspect::inspect(&streamer, None, None).unwrap();
     assert_eq!(
         (report.corpus.as_str(), report.frames, report.frames_15hz),
         ("streamer", 50, 30)
     );
     // Read as SHOW on purpose, the hand width is flagged.
     let show = CorpusSpec::find("show").unwrap();
-    let report = gestadapt::inspect::inspect(&streamer, Some(&show), None).unwrap();
+    let report = gestadapt_dataset::inspect::inspect(&streamer, Some(&show), None).unwrap();
     assert!(
         report
             .warnings

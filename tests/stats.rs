@@ -7,13 +7,13 @@ use std::collections::BTreeMap;
 use std::path::Path;
 use std::process::Command;
 
-use gestadapt::build::config::BuildConfig;
-use gestadapt::build::recording::RecordingReport;
-use gestadapt::build::window::{Funnel, Window, AUDIO_SAMPLES, STORED};
-use gestadapt::build::{assemble, BuildJson};
-use gestadapt::compare::compare;
-use gestadapt::features::FEATURE_DIM;
-use gestadapt::stats::{analyse, report, Report, StatsConfig};
+use gestadapt_dataset::build::config::BuildConfig;
+use gestadapt_dataset::build::recording::RecordingReport;
+use gestadapt_dataset::build::window::{Funnel, Window, AUDIO_SAMPLES, STORED};
+use gestadapt_dataset::build::{assemble, BuildJson};
+use gestadapt_dataset::features::FEATURE_DIM;
+use gestadapt_stats::compare::compare;
+use gestadapt_stats::{analyse, report, Report, StatsConfig};
 
 const ARM: f64 = 0.69;
 

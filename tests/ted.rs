@@ -4,11 +4,11 @@
 use std::path::Path;
 use std::process::Command;
 
-use gestadapt::array::{Array, ArrayData};
-use gestadapt::load::{load, load_segments, LoadError};
-use gestadapt::motion_file::MotionFile;
-use gestadapt::npz::{write_npz, Compression};
-use gestadapt::spec::CorpusSpec;
+use gestadapt_dataset::load::{load, load_segments, LoadError};
+use gestadapt_dataset::motion_file::MotionFile;
+use gestadapt_dataset::spec::CorpusSpec;
+use gestadapt_formats::array::{Array, ArrayData};
+use gestadapt_formats::npz::{write_npz, Compression};
 use nalgebra::Vector3;
 
 use crate::common::{gestadapt, json, python_has, root};
@@ -131,7 +131,7 @@ fn a_gap_splits_the_clip_into_segments_on_the_15_hz_grid() {
         Err(LoadError::Segmented { segments: 2, .. })
     ));
     // inspect guesses the corpus from the export's keys.
-    let report = gestadapt::inspect::inspect(&path, None, None).unwrap();
+    let report = gestadapt_dataset::inspect::inspect(&path, None, None).unwrap();
     assert_eq!(
         (report.corpus.as_str(), report.segments, report.frames_15hz),
         ("ted_expressive", 2, 33)

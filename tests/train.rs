@@ -6,17 +6,17 @@
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
-use gestadapt::build::BuildJson;
-use gestadapt::model::config::Config;
-use gestadapt::model::data::to_representation;
-use gestadapt::model::data::Batch;
-use gestadapt::model::diffusion::Schedule;
-use gestadapt::model::network::Denoiser;
-use gestadapt::model::params::Params;
-use gestadapt::rng::Rng;
-use gestadapt::train::optimizer::AdamW;
-use gestadapt::train::reader::Reader;
-use gestadapt::train::{batch_loss, checkpoint, draw, measure_normaliser};
+use gestadapt_dataset::build::BuildJson;
+use gestadapt_dataset::rng::Rng;
+use gestadapt_learning::model::config::Config;
+use gestadapt_learning::model::data::to_representation;
+use gestadapt_learning::model::data::Batch;
+use gestadapt_learning::model::diffusion::Schedule;
+use gestadapt_learning::model::network::Denoiser;
+use gestadapt_learning::model::params::Params;
+use gestadapt_learning::train::optimizer::AdamW;
+use gestadapt_learning::train::reader::Reader;
+use gestadapt_learning::train::{batch_loss, checkpoint, draw, measure_normaliser};
 
 use crate::common::{build_args, gestadapt, json, prepare, s};
 
@@ -153,7 +153,7 @@ fn the_tiny_model_overfits_a_handful_of_windows() {
         )
         .unwrap();
         let grads = loss.backward().unwrap();
-        let lr = gestadapt::train::optimizer::learning_rate(&config.train, step);
+        let lr = gestadapt_learning::train::optimizer::learning_rate(&config.train, step);
         adam.update(params.vars(), &grads, lr).unwrap();
     }
     let after = measure(&model);

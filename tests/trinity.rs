@@ -4,9 +4,9 @@
 
 use std::path::Path;
 
-use gestadapt::inspect::inspect;
-use gestadapt::load::load;
-use gestadapt::spec::CorpusSpec;
+use gestadapt_dataset::inspect::inspect;
+use gestadapt_dataset::load::load;
+use gestadapt_dataset::spec::CorpusSpec;
 
 use crate::common::shared;
 use crate::oracle::assert_matches_oracle;

@@ -8,8 +8,8 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Instant;
 
 use clap::Args;
-use gestadapt::build::config::BuildConfig;
-use gestadapt::build::{build, merge, BuildJson, BuildOptions, Finished, Outcome, Part};
+use gestadapt_dataset::build::config::BuildConfig;
+use gestadapt_dataset::build::{build, merge, BuildJson, BuildOptions, Finished, Outcome, Part};
 
 use super::{print_json, UsageError};
 
@@ -96,7 +96,7 @@ fn smplx_models(values: &[String]) -> BTreeMap<String, PathBuf> {
                 models.insert(corpus.to_string(), PathBuf::from(path));
             }
             _ => {
-                for corpus in gestadapt::spec::builtin_names() {
+                for corpus in gestadapt_dataset::spec::builtin_names() {
                     models
                         .entry(corpus.to_string())
                         .or_insert_with(|| PathBuf::from(value));
@@ -137,10 +137,10 @@ pub fn run_merge(args: MergeArgs) -> anyhow::Result<()> {
 }
 
 /// Input errors are usage errors (exit 2); the rest exit 1.
-fn usage(e: gestadapt::build::BuildError) -> anyhow::Error {
+fn usage(e: gestadapt_dataset::build::BuildError) -> anyhow::Error {
     match e {
-        gestadapt::build::BuildError::Inputs(message) => UsageError(message).into(),
-        gestadapt::build::BuildError::Spec(e) => UsageError(e.to_string()).into(),
+        gestadapt_dataset::build::BuildError::Inputs(message) => UsageError(message).into(),
+        gestadapt_dataset::build::BuildError::Spec(e) => UsageError(e.to_string()).into(),
         other => other.into(),
     }
 }
@@ -154,9 +154,9 @@ pub fn run_build(
 ) -> anyhow::Result<Outcome> {
     let recordings: u64 = scans
         .iter()
-        .filter_map(|p| gestadapt::table::read::<gestadapt::scan::Row>(p).ok())
+        .filter_map(|p| gestadapt_dataset::table::read::<gestadapt_dataset::scan::Row>(p).ok())
         .flatten()
-        .filter(|r| r.status == gestadapt::scan::Status::Ok)
+        .filter(|r| r.status == gestadapt_dataset::scan::Status::Ok)
         .filter(|r| options.part.is_none_or(|p| p.holds(&r.id)))
         .count() as u64;
     let bar = indicatif::ProgressBar::new(recordings).with_style(

@@ -1,8 +1,8 @@
 //! `gestadapt check-representation FILE --corpus NAME [--fps F] [--json]`.
 
 use clap::Args;
-use gestadapt::check::check_representation;
-use gestadapt::load::{load_segments, LoadError};
+use gestadapt_dataset::check::check_representation;
+use gestadapt_dataset::load::{load_segments, LoadError};
 
 use super::{print_json, SourceArgs};
 
@@ -35,7 +35,7 @@ pub fn run(args: CheckArgs) -> anyhow::Result<()> {
         source,
     })?;
     if args.json {
-        let row = |name: &str, s: gestadapt::check::Summary| {
+        let row = |name: &str, s: gestadapt_dataset::check::Summary| {
             [
                 (format!("{name}_mean"), s.mean),
                 (format!("{name}_max"), s.max),

@@ -12,13 +12,13 @@ use std::time::SystemTime;
 
 use anyhow::Context;
 use clap::Args;
-use gestadapt::build::config::BuildConfig;
-use gestadapt::build::{BuildJson, BuildOptions};
-use gestadapt::scan::{ScanConfig, Status};
-use gestadapt::smplx::write_synthetic_model;
-use gestadapt::spec::CorpusSpec;
-use gestadapt::split::SplitConfig;
-use gestadapt::synth::{synthesise_bvh_corpora, synthesise_smplx_corpora, SynthConfig};
+use gestadapt_dataset::build::config::BuildConfig;
+use gestadapt_dataset::build::{BuildJson, BuildOptions};
+use gestadapt_dataset::scan::{ScanConfig, Status};
+use gestadapt_dataset::smplx::write_synthetic_model;
+use gestadapt_dataset::spec::CorpusSpec;
+use gestadapt_dataset::split::SplitConfig;
+use gestadapt_synth::{synthesise_bvh_corpora, synthesise_smplx_corpora, SynthConfig};
 
 use super::synth::SYNTHETIC_MODEL;
 
@@ -117,7 +117,7 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
         write_synthetic_model(&model).with_context(|| format!("writing {}", model.display()))?;
         synthesise_bvh_corpora(&corpora, &config)?;
         synthesise_smplx_corpora(&corpora, &config)?;
-        gestadapt::atomic::write(&synth_done, format!("{synth_stamp}\n").as_bytes())
+        gestadapt_formats::atomic::write(&synth_done, format!("{synth_stamp}\n").as_bytes())
             .with_context(|| format!("writing {}", synth_done.display()))?;
         Done::Made
     };
@@ -128,7 +128,7 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
         .with_context(|| format!("creating {}", scans_dir.display()))?;
     let mut scans = Vec::new();
     // synth writes every built-in corpus.
-    for corpus in gestadapt::spec::builtin_names() {
+    for corpus in gestadapt_dataset::spec::builtin_names() {
         let table = scans_dir.join(format!("{corpus}.csv"));
         let done = if !args.fresh && up_to_date(&table, std::slice::from_ref(&synth_done)) {
             Done::Reused
@@ -136,10 +136,10 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
             let spec = CorpusSpec::find(corpus)?;
             let found =
                 super::scan::run_scan(&spec, &corpora.join(corpus), &ScanConfig::default())?;
-            gestadapt::table::write(&found.rows, &table)?;
+            gestadapt_dataset::table::write(&found.rows, &table)?;
             Done::Made
         };
-        let rows: Vec<gestadapt::scan::Row> = gestadapt::table::read(&table)?;
+        let rows: Vec<gestadapt_dataset::scan::Row> = gestadapt_dataset::table::read(&table)?;
         let count = |status| rows.iter().filter(|r| r.status == status).count();
         println!(
             "scan   {} {} ({} ok, {} skipped, {} stray)",
@@ -167,12 +167,12 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
             ..SplitConfig::default()
         };
         let split = super::split::split(&scans, &config)?;
-        gestadapt::table::write(&split.rows, &split_table)?;
+        gestadapt_dataset::table::write(&split.rows, &split_table)?;
         for warning in &split.warnings {
             log::warn!("{warning}");
         }
         super::split::print_summary(&split.corpora, &split_table);
-        gestadapt::atomic::write(&split_stamp_path, split_stamp.as_bytes())
+        gestadapt_formats::atomic::write(&split_stamp_path, split_stamp.as_bytes())
             .with_context(|| format!("writing {}", split_stamp_path.display()))?;
         Done::Made
     };
@@ -190,7 +190,7 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
             config: BuildConfig::default(),
             jobs: None,
             part: None,
-            smplx_models: gestadapt::spec::builtin_names()
+            smplx_models: gestadapt_dataset::spec::builtin_names()
                 .map(|corpus| (corpus.to_string(), model.clone()))
                 .collect(),
         };
@@ -248,7 +248,7 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
     );
 
     let train_dir = out.join("train");
-    let checkpoint = train_dir.join(gestadapt::train::checkpoint::FILE);
+    let checkpoint = train_dir.join(gestadapt_learning::train::checkpoint::FILE);
     // A run of another length (an older demo's) is redone.
     let same_length = loss_ends(&train_dir.join("loss.jsonl"))
         .is_ok_and(|(_, _, n)| n as u64 == args.train_steps);
@@ -298,7 +298,7 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
     );
 
     let fgd_dir = out.join("fgd");
-    let extractor = fgd_dir.join(gestadapt::fgd::train::FILE);
+    let extractor = fgd_dir.join(gestadapt_learning::fgd::train::FILE);
     let done = if !args.fresh && up_to_date(&extractor, std::slice::from_ref(&build_json)) {
         Done::Reused
     } else {
@@ -306,18 +306,18 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
             std::fs::remove_dir_all(&fgd_dir)
                 .with_context(|| format!("removing {}", fgd_dir.display()))?;
         }
-        let mut config = gestadapt::fgd::FgdConfig::default_config();
+        let mut config = gestadapt_learning::fgd::FgdConfig::default_config();
         config.train.steps = DEMO_FGD_STEPS;
         config.train.batch = DEMO_FGD_BATCH;
         config.train.shuffle_buffer = 256;
-        super::train_fgd::run_training(&gestadapt::fgd::train::TrainOptions {
+        super::train_fgd::run_training(&gestadapt_learning::fgd::train::TrainOptions {
             shards: build_dir.clone(),
             out: fgd_dir.clone(),
             config,
         })?;
         Done::Made
     };
-    let meta = gestadapt::fgd::Extractor::load(&fgd_dir)?.meta;
+    let meta = gestadapt_learning::fgd::Extractor::load(&fgd_dir)?.meta;
     println!(
         "fgd    {} {} ({} updates, loss {:.3}, held-out loss {})",
         done.word(),
@@ -333,8 +333,8 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
     let done = if !args.fresh && up_to_date(&eval_json, &[checkpoint.clone(), extractor.clone()]) {
         Done::Reused
     } else {
-        let options = gestadapt::eval::EvalOptions {
-            models: vec![gestadapt::eval::Model {
+        let options = gestadapt_learning::eval::EvalOptions {
+            models: vec![gestadapt_learning::eval::Model {
                 checkpoint: train_dir.clone(),
                 label: Some("demo model".into()),
             }],
@@ -342,18 +342,18 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
             shards: build_dir.clone(),
             split: "test".into(),
             runs: DEMO_EVAL_RUNS,
-            guidance: vec![0.0, gestadapt::sample::sampler::DEFAULT_GUIDANCE],
-            settings: gestadapt::sample::sampler::Settings {
-                method: gestadapt::sample::sampler::Method::Ddim { steps: 20 },
-                ..gestadapt::sample::sampler::Settings::paper(
-                    gestadapt::train::checkpoint::load_meta(&train_dir)?
+            guidance: vec![0.0, gestadapt_learning::sample::sampler::DEFAULT_GUIDANCE],
+            settings: gestadapt_learning::sample::sampler::Settings {
+                method: gestadapt_learning::sample::sampler::Method::Ddim { steps: 20 },
+                ..gestadapt_learning::sample::sampler::Settings::paper(
+                    gestadapt_learning::train::checkpoint::load_meta(&train_dir)?
                         .config
                         .diffusion
                         .steps,
                 )
             },
-            boxes: gestadapt::eval::Boxes::Reference,
-            audio: gestadapt::eval::Audio::Own,
+            boxes: gestadapt_learning::eval::Boxes::Reference,
+            audio: gestadapt_learning::eval::Audio::Own,
             limit: None,
             seed: 0,
             batch: 64,
@@ -421,13 +421,16 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
             audio: guided["audio"].as_str().map(PathBuf::from),
             workspace: Some(DEMO_BOX.into()),
             label: vec![
-                format!("G = {}", gestadapt::sample::sampler::DEFAULT_GUIDANCE),
+                format!(
+                    "G = {}",
+                    gestadapt_learning::sample::sampler::DEFAULT_GUIDANCE
+                ),
                 "G = 0".into(),
             ],
             anonymise: false,
             seed: 0,
             duration: Some(DEMO_CLIP_S),
-            size: gestadapt::render::Layout::default().panel_px,
+            size: gestadapt_pictures::render::Layout::default().panel_px,
             json: false,
             out: clip.clone(),
         };
@@ -456,7 +459,10 @@ fn sample_clip(corpora: &Path, train_dir: &Path, dir: &Path) -> anyhow::Result<(
         .with_context(|| format!("{}: no WAV to sample for", beat.display()))?;
     for (name, guidance) in [
         ("unguided", 0.0),
-        ("guided", gestadapt::sample::sampler::DEFAULT_GUIDANCE),
+        (
+            "guided",
+            gestadapt_learning::sample::sampler::DEFAULT_GUIDANCE,
+        ),
     ] {
         let args = super::sample::SampleArgs {
             checkpoint: train_dir.to_path_buf(),
@@ -469,7 +475,7 @@ fn sample_clip(corpora: &Path, train_dir: &Path, dir: &Path) -> anyhow::Result<(
             sampler: super::sample::SamplerKind::Ddpm,
             steps: None,
             seed: 0,
-            divergence_bound: gestadapt::sample::sampler::DEFAULT_DIVERGENCE_BOUND,
+            divergence_bound: gestadapt_learning::sample::sampler::DEFAULT_DIVERGENCE_BOUND,
             json: false,
             out: dir.join(name),
         };
@@ -485,9 +491,9 @@ fn train_tiny(build_dir: &Path, dir: &Path, steps: u64) -> anyhow::Result<()> {
     if dir.exists() {
         std::fs::remove_dir_all(dir).with_context(|| format!("removing {}", dir.display()))?;
     }
-    let mut config = gestadapt::model::Config::preset("tiny")?;
+    let mut config = gestadapt_learning::model::Config::preset("tiny")?;
     config.train.steps = steps;
-    let options = gestadapt::train::TrainOptions {
+    let options = gestadapt_learning::train::TrainOptions {
         shards: build_dir.to_path_buf(),
         out: dir.to_path_buf(),
         config: Some(config),
@@ -521,20 +527,20 @@ fn loss_ends(log: &Path) -> anyhow::Result<(f64, f64, usize)> {
 /// Converts the first good BEAT take of the scan into a motion file whose
 /// box is half its wrist envelope, and retargets it onto the demo robot.
 fn retarget_take(beat_scan: &Path, dir: &Path) -> anyhow::Result<()> {
-    use gestadapt::motion_file::MotionFile;
-    use gestadapt::retarget::profile::{RawProfile, DEMO_URDF, HUMAN_ARM_M};
-    use gestadapt::retarget::{output, retarget, Options};
+    use gestadapt_dataset::motion_file::MotionFile;
+    use gestadapt_robots::profile::{RawProfile, DEMO_URDF, HUMAN_ARM_M};
+    use gestadapt_robots::{output, retarget, Options};
 
-    let rows: Vec<gestadapt::scan::Row> = gestadapt::table::read(beat_scan)?;
+    let rows: Vec<gestadapt_dataset::scan::Row> = gestadapt_dataset::table::read(beat_scan)?;
     let row = rows
         .iter()
         .find(|r| r.status == Status::Ok)
         .with_context(|| format!("{}: no take to retarget", beat_scan.display()))?;
     let spec = CorpusSpec::find("beat")?;
-    let takes = gestadapt::load::load_segments(&row.motion, &spec, None)?;
+    let takes = gestadapt_dataset::load::load_segments(&row.motion, &spec, None)?;
     let features = takes[0].features()?;
     let mut motion = MotionFile {
-        fps: gestadapt::resample::TARGET_FPS,
+        fps: gestadapt_dataset::resample::TARGET_FPS,
         corpus: "beat".into(),
         source_file: row.id.clone(),
         segment: None,

@@ -7,8 +7,8 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use clap::{Args, ValueEnum};
-use gestadapt::eval::{self, table, Audio, Boxes, EvalError, EvalOptions, Model, Report};
-use gestadapt::train::checkpoint;
+use gestadapt_learning::eval::{self, table, Audio, Boxes, EvalError, EvalOptions, Model, Report};
+use gestadapt_learning::train::checkpoint;
 
 use super::sample::{check_guidance, sampler_settings, SamplerKind};
 use super::{print_json, UsageError};
@@ -77,7 +77,7 @@ pub struct EvalArgs {
     #[arg(long, value_name = "N", default_value_t = 64)]
     pub batch: usize,
     /// As for `sample`: a window diverges beyond ±this.
-    #[arg(long, value_name = "X", default_value_t = gestadapt::sample::sampler::DEFAULT_DIVERGENCE_BOUND)]
+    #[arg(long, value_name = "X", default_value_t = gestadapt_learning::sample::sampler::DEFAULT_DIVERGENCE_BOUND)]
     pub divergence_bound: f64,
     /// Print the report as JSON on stdout instead of the Markdown table.
     #[arg(long)]
@@ -169,7 +169,7 @@ pub fn write(report: &Report, dir: &std::path::Path) -> anyhow::Result<()> {
     let json = serde_json::to_string_pretty(report)? + "\n";
     for (name, text) in [(MARKDOWN, table::markdown(report)), (JSON, json)] {
         let path = dir.join(name);
-        gestadapt::atomic::write(&path, text.as_bytes())
+        gestadapt_formats::atomic::write(&path, text.as_bytes())
             .with_context(|| format!("writing {}", path.display()))?;
     }
     Ok(())

@@ -1,7 +1,7 @@
 //! `gestadapt inspect FILE [--corpus NAME] [--fps F] [--json]`.
 
 use clap::Args;
-use gestadapt::inspect::inspect;
+use gestadapt_dataset::inspect::inspect;
 
 use super::{print_json, SourceArgs};
 

@@ -22,8 +22,8 @@ use std::process::ExitCode;
 
 use anyhow::Context;
 use clap::{Args, Parser, Subcommand};
-use gestadapt::inspect::InspectError;
-use gestadapt::spec::{CorpusSpec, SpecError};
+use gestadapt_dataset::inspect::InspectError;
+use gestadapt_dataset::spec::{CorpusSpec, SpecError};
 
 /// Co-speech gesture corpora on one skeleton: reads native recordings (BEAT,
 /// Trinity and ZEGGS BVH takes, SHOW and Streamer pickles, BEAT2 npz,
@@ -175,11 +175,12 @@ fn find_spec(corpus: &str) -> anyhow::Result<CorpusSpec> {
 
 /// The resolved corpus spec as JSON, for `--print-config`.
 fn spec_json(spec: &CorpusSpec, fps: Option<f64>) -> serde_json::Value {
-    let joints: serde_json::Map<String, serde_json::Value> = gestadapt::skeleton::JOINT_NAMES
-        .iter()
-        .zip(&spec.joints)
-        .map(|(unified, source)| (unified.to_string(), source.clone().into()))
-        .collect();
+    let joints: serde_json::Map<String, serde_json::Value> =
+        gestadapt_dataset::skeleton::JOINT_NAMES
+            .iter()
+            .zip(&spec.joints)
+            .map(|(unified, source)| (unified.to_string(), source.clone().into()))
+            .collect();
     let rows: Vec<Vec<f64>> = (0..3)
         .map(|r| (0..3).map(|c| spec.to_canonical[(r, c)]).collect())
         .collect();

@@ -7,11 +7,11 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use clap::Args;
-use gestadapt::features::decode;
-use gestadapt::motion_file::MotionFile;
-use gestadapt::render::{self, Clip, Layout};
-use gestadapt::rng::Rng;
-use gestadapt::skeleton::JOINT_COUNT;
+use gestadapt_dataset::features::decode;
+use gestadapt_dataset::motion_file::MotionFile;
+use gestadapt_dataset::rng::Rng;
+use gestadapt_dataset::skeleton::JOINT_COUNT;
+use gestadapt_pictures::render::{self, Clip, Layout};
 use serde::Serialize;
 
 use super::{print_json, UsageError};
@@ -154,8 +154,8 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
 pub fn render_motions(args: &RenderArgs) -> anyhow::Result<Summary> {
     let workspace = match &args.workspace {
         Some(text) => {
-            let b = gestadapt::workspace::parse(text).map_err(|e| usage(e.to_string()))?;
-            gestadapt::workspace::check(&b).map_err(|e| usage(e.to_string()))?;
+            let b = gestadapt_dataset::workspace::parse(text).map_err(|e| usage(e.to_string()))?;
+            gestadapt_dataset::workspace::check(&b).map_err(|e| usage(e.to_string()))?;
             Some(b)
         }
         None => None,
@@ -172,7 +172,7 @@ pub fn render_motions(args: &RenderArgs) -> anyhow::Result<Summary> {
         .collect::<anyhow::Result<Vec<_>>>()?;
     let mut audio = match &args.audio {
         Some(path) => Some(
-            gestadapt::audio::load_16k(path)
+            gestadapt_dataset::audio::load_16k(path)
                 .with_context(|| format!("reading {}", path.display()))?
                 .samples,
         ),
@@ -201,7 +201,7 @@ pub fn render_motions(args: &RenderArgs) -> anyhow::Result<Summary> {
             .map(|(label, file)| (label.clone(), file.display().to_string().into()))
             .collect();
         let text = serde_json::to_string_pretty(&map)? + "\n";
-        gestadapt::atomic::write(&path, text.as_bytes())
+        gestadapt_formats::atomic::write(&path, text.as_bytes())
             .with_context(|| format!("writing {}", path.display()))?;
         Some(path.display().to_string())
     } else {

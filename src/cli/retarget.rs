@@ -6,9 +6,9 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use clap::Args;
-use gestadapt::motion_file::MotionFile;
-use gestadapt::retarget::profile::{RawProfile, DEMO_URDF};
-use gestadapt::retarget::{output, retarget, workspace, Options, Summary};
+use gestadapt_dataset::motion_file::MotionFile;
+use gestadapt_robots::profile::{RawProfile, DEMO_URDF};
+use gestadapt_robots::{output, retarget, workspace, Options, Summary};
 
 use super::{positive, print_json, UsageError};
 
@@ -77,7 +77,7 @@ pub fn run(args: RetargetArgs) -> anyhow::Result<()> {
         workspace,
     };
     let result = match retarget(&profile, &motion, &args.motion, &options) {
-        Err(gestadapt::retarget::RetargetError::Workspace(e)) => return Err(usage(e)),
+        Err(gestadapt_robots::RetargetError::Workspace(e)) => return Err(usage(e)),
         other => other?,
     };
     let out = args.out.as_deref().expect("clap requires --out");
@@ -145,7 +145,7 @@ fn print_summary(summary: &Summary, out: &Path) {
 }
 
 /// The resolved profile, for `--print-config`.
-fn profile_json(profile: &gestadapt::retarget::profile::Profile) -> serde_json::Value {
+fn profile_json(profile: &gestadapt_robots::profile::Profile) -> serde_json::Value {
     let kin = &profile.kinematics;
     let joints: Vec<_> = kin
         .variables()

@@ -8,10 +8,12 @@ use std::time::Instant;
 
 use anyhow::Context;
 use clap::{ArgGroup, Args, ValueEnum};
-use gestadapt::motion_file::MotionFile;
-use gestadapt::sample::sampler::{Method, Sampler, Settings, DEFAULT_DIVERGENCE_BOUND};
-use gestadapt::sample::{self, LongForm, LongFormRequest, SampleError, WindowReport, Workspaces};
-use gestadapt::train::checkpoint;
+use gestadapt_dataset::motion_file::MotionFile;
+use gestadapt_learning::sample::sampler::{Method, Sampler, Settings, DEFAULT_DIVERGENCE_BOUND};
+use gestadapt_learning::sample::{
+    self, LongForm, LongFormRequest, SampleError, WindowReport, Workspaces,
+};
+use gestadapt_learning::train::checkpoint;
 use serde::Serialize;
 
 use super::{print_json, UsageError};
@@ -193,12 +195,12 @@ pub fn check_guidance(guidance: f64) -> anyhow::Result<()> {
 fn workspaces(args: &SampleArgs) -> anyhow::Result<Workspaces> {
     match (&args.workspace, &args.workspaces) {
         (Some(text), _) => {
-            let b = gestadapt::workspace::parse(text).map_err(usage)?;
-            gestadapt::workspace::check(&b).map_err(usage)?;
+            let b = gestadapt_dataset::workspace::parse(text).map_err(usage)?;
+            gestadapt_dataset::workspace::check(&b).map_err(usage)?;
             Ok(Workspaces::All(b))
         }
         (None, Some(path)) => Ok(Workspaces::PerWindow(
-            gestadapt::workspace::read_boxes(path).map_err(usage)?,
+            gestadapt_dataset::workspace::read_boxes(path).map_err(usage)?,
         )),
         (None, None) => unreachable!("clap requires --workspace or --workspaces"),
     }
@@ -211,9 +213,9 @@ pub fn run_sampling(args: &SampleArgs) -> anyhow::Result<Summary> {
     let loaded = checkpoint::load(&args.checkpoint)?;
     let representation = loaded.meta.config.model.representation;
     let settings = settings(args, loaded.meta.config.diffusion.steps)?;
-    let device = gestadapt::model::device();
+    let device = gestadapt_learning::model::device();
     let sampler = Sampler::new(&loaded, &device)?;
-    let mut audio = gestadapt::audio::load_16k(&args.audio)
+    let mut audio = gestadapt_dataset::audio::load_16k(&args.audio)
         .with_context(|| format!("reading {}", args.audio.display()))?;
     if let Some(seconds) = args.duration {
         let samples = (seconds * 16_000.0).round() as usize;
@@ -294,7 +296,7 @@ pub fn run_sampling(args: &SampleArgs) -> anyhow::Result<Summary> {
     }
     let path = args.out.join(SUMMARY);
     let text = serde_json::to_string_pretty(&summary)? + "\n";
-    gestadapt::atomic::write(&path, text.as_bytes())
+    gestadapt_formats::atomic::write(&path, text.as_bytes())
         .with_context(|| format!("writing {}", path.display()))?;
     Ok(summary)
 }
@@ -323,7 +325,7 @@ fn write_motion(
         ),
     };
     let motion = MotionFile {
-        fps: gestadapt::metrics::FPS,
+        fps: gestadapt_dataset::metrics::FPS,
         corpus: "generated".into(),
         source_file: file_name(&args.audio),
         segment: None,
@@ -336,10 +338,10 @@ fn write_motion(
     let joints: Vec<_> = long
         .features
         .iter()
-        .map(|f| gestadapt::features::decode(&f.map(f64::from)))
+        .map(|f| gestadapt_dataset::features::decode(&f.map(f64::from)))
         .collect();
     let bvh_path = args.out.join(BVH);
-    gestadapt::bvh::unified::write(&bvh_path, &joints, gestadapt::metrics::FPS)?;
+    gestadapt_dataset::unified_bvh::write(&bvh_path, &joints, gestadapt_dataset::metrics::FPS)?;
     summary.violation_cm = Some(long.violation_cm());
     summary.violation_max_cm = Some(long.violation_max_cm());
     summary.jerk_cm_s3 = long.jerk_cm_s3();

@@ -6,7 +6,7 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use clap::Args;
-use gestadapt::scan::{scan, Scan, ScanConfig, Status};
+use gestadapt_dataset::scan::{scan, Scan, ScanConfig, Status};
 
 use super::{find_spec, print_json};
 
@@ -36,7 +36,7 @@ pub fn run(args: ScanArgs) -> anyhow::Result<()> {
         min_audio_coverage: args.min_audio_coverage,
     };
     let found = run_scan(&spec, &args.root, &config)?;
-    gestadapt::table::write(&found.rows, &args.out)?;
+    gestadapt_dataset::table::write(&found.rows, &args.out)?;
     for warning in &found.warnings {
         log::warn!("{warning}");
     }
@@ -50,7 +50,7 @@ pub fn run(args: ScanArgs) -> anyhow::Result<()> {
 
 /// Scans with a progress bar on stderr (hidden when it is not a terminal).
 pub fn run_scan(
-    spec: &gestadapt::spec::CorpusSpec,
+    spec: &gestadapt_dataset::spec::CorpusSpec,
     root: &std::path::Path,
     config: &ScanConfig,
 ) -> anyhow::Result<Scan> {

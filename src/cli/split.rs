@@ -7,9 +7,9 @@ use std::path::{Path, PathBuf};
 
 use anyhow::bail;
 use clap::Args;
-use gestadapt::scan::{Row, Status};
-use gestadapt::spec::CorpusSpec;
-use gestadapt::split::{assign, Member, Side, SplitConfig, SplitRow};
+use gestadapt_dataset::scan::{Row, Status};
+use gestadapt_dataset::spec::CorpusSpec;
+use gestadapt_dataset::split::{assign, Member, Side, SplitConfig, SplitRow};
 
 use super::print_json;
 
@@ -59,7 +59,7 @@ pub fn run(args: SplitArgs) -> anyhow::Result<()> {
         official: args.official,
     };
     let split = split(&args.scan, &config)?;
-    gestadapt::table::write(&split.rows, &args.out)?;
+    gestadapt_dataset::table::write(&split.rows, &args.out)?;
     for warning in &split.warnings {
         log::warn!("{warning}");
     }
@@ -86,7 +86,7 @@ pub struct Split {
 pub fn split(scans: &[PathBuf], config: &SplitConfig) -> anyhow::Result<Split> {
     let mut recordings: BTreeMap<String, (Row, &Path)> = BTreeMap::new();
     for path in scans {
-        for row in gestadapt::table::read::<Row>(path)? {
+        for row in gestadapt_dataset::table::read::<Row>(path)? {
             if row.status != Status::Ok {
                 continue;
             }

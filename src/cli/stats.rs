@@ -5,8 +5,8 @@
 use std::path::{Path, PathBuf};
 
 use clap::Args;
-use gestadapt::compare::{compare, describe};
-use gestadapt::stats::{analyse, report, Report, StatsConfig, Step};
+use gestadapt_stats::compare::{compare, describe};
+use gestadapt_stats::{analyse, report, Report, StatsConfig, Step};
 
 use super::print_json;
 

@@ -8,8 +8,8 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use clap::Args;
-use gestadapt::smplx::write_synthetic_model;
-use gestadapt::synth::{synthesise_bvh_corpora, synthesise_smplx_corpora, SynthConfig};
+use gestadapt_dataset::smplx::write_synthetic_model;
+use gestadapt_synth::{synthesise_bvh_corpora, synthesise_smplx_corpora, SynthConfig};
 
 use super::print_json;
 

@@ -5,9 +5,9 @@
 use std::path::PathBuf;
 
 use clap::Args;
-use gestadapt::model::config::{Config, Representation};
-use gestadapt::train::reader::ReaderError;
-use gestadapt::train::{train, Event, TrainError, TrainOptions};
+use gestadapt_learning::model::config::{Config, Representation};
+use gestadapt_learning::train::reader::ReaderError;
+use gestadapt_learning::train::{train, Event, TrainError, TrainOptions};
 
 use super::{print_json, UsageError};
 
@@ -85,7 +85,7 @@ impl TrainArgs {
     }
 
     fn resolved_config(&self) -> anyhow::Result<Config> {
-        let usage = |e: gestadapt::model::config::ConfigError| UsageError(e.to_string());
+        let usage = |e: gestadapt_learning::model::config::ConfigError| UsageError(e.to_string());
         let mut config = match &self.config {
             Some(path) => Config::read(path).map_err(usage)?,
             None => Config::preset(&self.preset).map_err(usage)?,
@@ -156,8 +156,8 @@ pub fn progress_bar(template: &str) -> indicatif::ProgressBar {
 }
 
 /// Trains with a progress bar on stderr (hidden when it is not a terminal).
-pub fn run_training(options: &TrainOptions) -> anyhow::Result<gestadapt::train::Outcome> {
-    gestadapt::train::keep_freed_memory();
+pub fn run_training(options: &TrainOptions) -> anyhow::Result<gestadapt_learning::train::Outcome> {
+    gestadapt_learning::train::keep_freed_memory();
     let bar = progress_bar("{bar:30} {pos}/{len} updates, {msg}, {elapsed} (ETA {eta})");
     let mut on = |event: Event| match event {
         Event::Started {

@@ -1,0 +1,747 @@
+//! The dataset build (`gestadapt build`, `gestadapt merge`): scanned and
+//! split recordings → windows → Parquet shards, with `build.json`.
+//!
+//! [`config`] holds the thresholds; [`window`] cuts one recording;
+//! [`recording`] turns one recording into its spill file (resumable);
+//! [`shard`] is the row format; [`pack`] packs the spills into shards. This
+//! module reads the inputs, runs the recordings on a thread pool, and writes
+//! `build.json` (only what the inputs and config determine) and `run.json`
+//! (when, where, how many threads). Spills are removed once the shards are
+//! written; a rerun over a finished build checks the inputs' checksums
+//! against `build.json` and, when nothing changed, leaves it as it is. A part build (`--part I/N`) stops after
+//! its spills and writes `part.json`; [`merge`] packs parts as one build.
+
+pub mod config;
+pub mod pack;
+pub mod recording;
+pub mod shard;
+pub mod spill;
+pub mod window;
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
+
+use crate::scan::{Row, Status};
+use crate::spec::CorpusSpec;
+use crate::split::SplitRow;
+use config::BuildConfig;
+use pack::ShardEntry;
+use recording::{file_sha256, RecordingReport};
+use window::Funnel;
+
+/// Version stamped in `build.json`.
+pub const BUILD_SCHEMA: &str = "gestadapt.build/1";
+/// Version stamped in `part.json`.
+const PART_SCHEMA: &str = "gestadapt.part/1";
+
+/// A build that cannot run (a bad recording never stops one: it is
+/// reported).
+#[derive(Debug, thiserror::Error)]
+pub enum BuildError {
+    #[error(transparent)]
+    Table(#[from] crate::table::TableError),
+    #[error(transparent)]
+    Shard(#[from] shard::ShardError),
+    #[error("{}: {source}", path.display())]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error(transparent)]
+    Spec(#[from] crate::spec::SpecError),
+    /// Inputs that do not fit together (a usage or configuration error).
+    #[error("{0}")]
+    Inputs(String),
+}
+
+fn io_error(path: &Path) -> impl FnOnce(std::io::Error) -> BuildError + '_ {
+    move |source| BuildError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+/// A recording the build could not use, and why.
+#[derive(Clone, Debug, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
+pub struct Skipped {
+    pub id: String,
+    pub corpus: String,
+    pub reason: String,
+}
+
+/// A recording's report (and whether its spill was reused), or why it was
+/// skipped.
+type RecordingResult = Result<(RecordingReport, bool), Skipped>;
+
+/// `--part I/N`: the I-th of N deterministic subsets (1-based).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Part {
+    pub index: u64,
+    pub count: u64,
+}
+
+impl Part {
+    /// Whether recording `id` belongs to this part: by a hash of the id, so
+    /// a recording's part does not depend on the others.
+    pub fn holds(&self, id: &str) -> bool {
+        let digest = Sha256::digest(id.as_bytes());
+        let value = u64::from_le_bytes(digest[..8].try_into().expect("8 bytes"));
+        value % self.count == self.index - 1
+    }
+}
+
+/// How to build.
+#[derive(Clone, Debug)]
+pub struct BuildOptions {
+    pub config: BuildConfig,
+    /// Worker threads; `None` for one per core.
+    pub jobs: Option<usize>,
+    pub part: Option<Part>,
+    /// SMPL-X model per corpus name, overriding the specs'.
+    pub smplx_models: BTreeMap<String, PathBuf>,
+}
+
+/// Called once per finished recording, from any thread.
+pub type Progress<'a> = &'a (dyn Fn(&Finished) + Sync);
+
+/// What one recording came to, for progress.
+pub struct Finished {
+    pub input_bytes: u64,
+    pub windows: u64,
+}
+
+/// What a build or merge wrote.
+#[derive(Clone, Debug)]
+pub struct Outcome {
+    pub build: BuildJson,
+    pub built: usize,
+    pub reused: usize,
+}
+
+/// `build.json`: only what the inputs and config determine.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct BuildJson {
+    pub schema: String,
+    pub gestadapt_version: String,
+    pub shard_schema: String,
+    pub config: BuildConfig,
+    pub inputs: Inputs,
+    pub shards: Vec<ShardEntry>,
+    pub corpora: BTreeMap<String, CorpusSummary>,
+    pub total: CorpusSummary,
+}
+
+/// The inputs by id and checksum.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Inputs {
+    /// sha256 of the SMPL-X model of each SMPL-X corpus.
+    pub models: BTreeMap<String, String>,
+    pub recordings: Vec<InputRecording>,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct InputRecording {
+    pub id: String,
+    pub split: String,
+    pub motion_sha256: String,
+    pub audio_sha256: String,
+    pub windows: u64,
+}
+
+impl BuildJson {
+    /// Reads `dir/build.json`.
+    pub fn read(dir: &Path) -> Result<BuildJson, BuildError> {
+        let path = dir.join("build.json");
+        let text = std::fs::read_to_string(&path).map_err(io_error(&path))?;
+        serde_json::from_str(&text)
+            .map_err(|e| BuildError::Inputs(format!("{}: {e}", path.display())))
+    }
+}
+
+/// Per corpus (and in total): recordings, hours, windows and the funnel.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct CorpusSummary {
+    pub recordings: u64,
+    pub hours: f64,
+    pub windows: u64,
+    pub train_windows: u64,
+    pub test_windows: u64,
+    pub funnel: Funnel,
+    pub skipped: Vec<Skipped>,
+}
+
+/// `part.json`: a part build's results, for `merge`.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+struct PartJson {
+    schema: String,
+    gestadapt_version: String,
+    part: Part,
+    config: BuildConfig,
+    models: BTreeMap<String, String>,
+    /// Every recording of the whole build, so merge can check coverage.
+    expected: Vec<String>,
+    reports: Vec<RecordingReport>,
+    skipped: Vec<Skipped>,
+}
+
+/// The recordings to build, with their split and spec, and those the scan
+/// already skipped.
+struct Plan {
+    jobs: Vec<(Row, String)>,
+    scan_skipped: Vec<Skipped>,
+    specs: BTreeMap<String, CorpusSpec>,
+    models: BTreeMap<String, String>,
+}
+
+fn plan(scans: &[PathBuf], split: &Path, options: &BuildOptions) -> Result<Plan, BuildError> {
+    let mut rows: BTreeMap<String, Row> = BTreeMap::new();
+    for path in scans {
+        for row in crate::table::read::<Row>(path)? {
+            if row.status == Status::Stray {
+                continue;
+            }
+            if rows.contains_key(&row.id) {
+                return Err(BuildError::Inputs(format!(
+                    "recording `{}` is in two scan tables (the second: {})",
+                    row.id,
+                    path.display()
+                )));
+            }
+            rows.insert(row.id.clone(), row);
+        }
+    }
+    let sides: BTreeMap<String, SplitRow> = crate::table::read::<SplitRow>(split)?
+        .into_iter()
+        .map(|r| (r.id.clone(), r))
+        .collect();
+    for id in sides.keys() {
+        if rows.get(id).is_none_or(|r| r.status != Status::Ok) {
+            return Err(BuildError::Inputs(format!(
+                "{} lists `{id}`, which no scan table has as ok: rerun `gestadapt split` on these scans",
+                split.display()
+            )));
+        }
+    }
+    let mut jobs = Vec::new();
+    let mut scan_skipped = Vec::new();
+    for (id, row) in rows {
+        if row.status == Status::Skipped {
+            let reason = row.reason.replace(
+                &row.motion.display().to_string(),
+                &row.motion.file_name().unwrap_or_default().to_string_lossy(),
+            );
+            scan_skipped.push(Skipped {
+                id,
+                corpus: row.corpus,
+                reason,
+            });
+            continue;
+        }
+        let side = sides.get(&id).ok_or_else(|| {
+            BuildError::Inputs(format!(
+                "`{id}` is in a scan table but not in {}: rerun `gestadapt split` on these scans",
+                split.display()
+            ))
+        })?;
+        jobs.push((row, side.split.as_str().to_string()));
+    }
+    let mut specs = BTreeMap::new();
+    let mut models = BTreeMap::new();
+    for (row, _) in &jobs {
+        if specs.contains_key(&row.corpus) {
+            continue;
+        }
+        let mut spec = CorpusSpec::find(&row.corpus)?;
+        if let Some(smplx) = spec.smplx.as_mut() {
+            if let Some(model) = options.smplx_models.get(&row.corpus) {
+                smplx.model = model.clone();
+            }
+            let sha = file_sha256(&smplx.model).unwrap_or_else(|_| "missing".to_string());
+            models.insert(row.corpus.clone(), sha);
+        }
+        specs.insert(row.corpus.clone(), spec);
+    }
+    Ok(Plan {
+        jobs,
+        scan_skipped,
+        specs,
+        models,
+    })
+}
+
+impl From<serde_json::Error> for BuildError {
+    fn from(e: serde_json::Error) -> BuildError {
+        BuildError::Inputs(e.to_string())
+    }
+}
+
+/// What the config, code version and a corpus's model amount to: a spill
+/// made under another stamp is rebuilt.
+fn stamp(config: &BuildConfig, model: Option<&String>) -> String {
+    let text = serde_json::json!({
+        "config": config,
+        "version": env!("CARGO_PKG_VERSION"),
+        "shard_schema": shard::SCHEMA_VERSION,
+        "model": model,
+    })
+    .to_string();
+    recording::hex(&Sha256::digest(text.as_bytes()))
+}
+
+/// Removes the temporary files a killed run left under `dir`.
+fn remove_partials(dir: &Path) -> Result<(), BuildError> {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return Ok(());
+    };
+    for entry in entries.flatten() {
+        if entry
+            .file_name()
+            .to_string_lossy()
+            .starts_with(".gestadapt-partial-")
+        {
+            std::fs::remove_file(entry.path()).map_err(io_error(&entry.path()))?;
+        }
+    }
+    Ok(())
+}
+
+/// The finished build in `out`, when `build.json` is there and was made
+/// from the same recordings (by checksum), splits, config, code and models.
+fn up_to_date(
+    out: &Path,
+    plan: &Plan,
+    config: &BuildConfig,
+    jobs: Option<usize>,
+) -> Result<Option<BuildJson>, BuildError> {
+    let Ok(previous) = BuildJson::read(out) else {
+        return Ok(None);
+    };
+    // A recording that failed last time is retried, so a build that
+    // skipped any beyond the scan's own is never up to date.
+    let skipped: BTreeSet<&str> = previous
+        .total
+        .skipped
+        .iter()
+        .map(|k| k.id.as_str())
+        .collect();
+    let scan_skipped: BTreeSet<&str> = plan.scan_skipped.iter().map(|k| k.id.as_str()).collect();
+    let same_setup = previous.config == *config
+        && previous.inputs.models == plan.models
+        && previous.gestadapt_version == env!("CARGO_PKG_VERSION")
+        && previous.inputs.recordings.len() == plan.jobs.len()
+        && skipped == scan_skipped;
+    if !same_setup {
+        return Ok(None);
+    }
+    let listed: BTreeMap<&str, &InputRecording> = previous
+        .inputs
+        .recordings
+        .iter()
+        .map(|r| (r.id.as_str(), r))
+        .collect();
+    let unchanged = on_pool(jobs, || {
+        plan.jobs.par_iter().all(|(row, side)| {
+            let Some(listed) = listed.get(row.id.as_str()) else {
+                return false;
+            };
+            let audio = row.audio.as_ref().unwrap_or(&row.motion);
+            listed.split == *side
+                && file_sha256(&row.motion).is_ok_and(|s| s == listed.motion_sha256)
+                && file_sha256(audio).is_ok_and(|s| s == listed.audio_sha256)
+        })
+    })?;
+    let shards_there = previous.shards.iter().all(|s| out.join(&s.path).is_file());
+    Ok((unchanged && shards_there).then_some(previous))
+}
+
+/// Removes the spills under `dir` that are not in `keep`: all of them once
+/// the shards are written, or those of recordings this build does not hold
+/// (left by an earlier build over other inputs), so `spill/` does not grow.
+fn remove_spills(dir: &Path, keep: &BTreeSet<PathBuf>) -> Result<(), BuildError> {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return Ok(());
+    };
+    for entry in entries.flatten() {
+        let path = entry.path();
+        if path.extension().is_some_and(|e| e == "spill") && !keep.contains(&path) {
+            std::fs::remove_file(&path).map_err(io_error(&path))?;
+        }
+    }
+    Ok(())
+}
+
+/// Runs `f` on a pool of `jobs` threads (or rayon's default).
+fn on_pool<T: Send>(jobs: Option<usize>, f: impl FnOnce() -> T + Send) -> Result<T, BuildError> {
+    let mut builder = rayon::ThreadPoolBuilder::new();
+    if let Some(jobs) = jobs {
+        builder = builder.num_threads(jobs);
+    }
+    let pool = builder
+        .build()
+        .map_err(|e| BuildError::Inputs(format!("cannot start {jobs:?} threads: {e}")))?;
+    Ok(pool.install(f))
+}
+
+/// Builds the dataset from scan and split tables into `out`.
+pub fn build(
+    scans: &[PathBuf],
+    split: &Path,
+    out: &Path,
+    options: &BuildOptions,
+    progress: Progress,
+) -> Result<Outcome, BuildError> {
+    let started = Instant::now();
+    options.config.validate().map_err(BuildError::Inputs)?;
+    let plan = plan(scans, split, options)?;
+    let spill_dir = out.join("spill");
+    std::fs::create_dir_all(&spill_dir).map_err(io_error(&spill_dir))?;
+    for dir in [
+        out.to_path_buf(),
+        spill_dir.clone(),
+        out.join("train"),
+        out.join("test"),
+    ] {
+        remove_partials(&dir)?;
+    }
+    let chosen: Vec<&(Row, String)> = plan
+        .jobs
+        .iter()
+        .filter(|(row, _)| options.part.is_none_or(|p| p.holds(&row.id)))
+        .collect();
+    let config = &options.config;
+    if options.part.is_none() {
+        if let Some(previous) = up_to_date(out, &plan, config, options.jobs)? {
+            // Nothing changed since the last build: its shards stand.
+            remove_spills(&spill_dir, &BTreeSet::new())?;
+            write_run_json(out, "build", started, options.jobs, 0, plan.jobs.len())?;
+            return Ok(Outcome {
+                build: previous,
+                built: 0,
+                reused: plan.jobs.len(),
+            });
+        }
+    }
+    // Largest recordings first, so no thread is left with a big one at the
+    // end; the results go back into id order below.
+    let mut order: Vec<usize> = (0..chosen.len()).collect();
+    order.sort_by_key(|&i| std::cmp::Reverse(chosen[i].0.motion_bytes.unwrap_or(0)));
+    let mut results: Vec<(usize, RecordingResult)> = on_pool(options.jobs, || {
+        order
+            .par_iter()
+            .with_max_len(1)
+            .map(|&i| {
+                let (row, side) = chosen[i];
+                let spec = &plan.specs[&row.corpus];
+                let job = recording::Job {
+                    row,
+                    split: side,
+                    spec,
+                };
+                let stamp = stamp(config, plan.models.get(&row.corpus));
+                let result = recording::build(&job, &spill_dir, config, &stamp);
+                let bytes = row.motion_bytes.unwrap_or(0) + row.audio_bytes.unwrap_or(0);
+                let windows = result.as_ref().map_or(0, |(r, _)| r.funnel.kept);
+                progress(&Finished {
+                    input_bytes: bytes,
+                    windows,
+                });
+                let result = result.map_err(|reason| Skipped {
+                    id: row.id.clone(),
+                    corpus: row.corpus.clone(),
+                    reason,
+                });
+                (i, result)
+            })
+            .collect()
+    })?;
+    results.sort_by_key(|(i, _)| *i);
+    let mut reports = Vec::new();
+    let mut skipped = plan.scan_skipped.clone();
+    let (mut built, mut reused) = (0, 0);
+    for (_, result) in results {
+        match result {
+            Ok((report, was_reused)) => {
+                if was_reused {
+                    reused += 1;
+                } else {
+                    built += 1;
+                }
+                reports.push(report);
+            }
+            Err(skip) => skipped.push(skip),
+        }
+    }
+
+    let keep = chosen
+        .iter()
+        .map(|(row, _)| recording::spill_path(&spill_dir, &row.id))
+        .collect();
+    remove_spills(&spill_dir, &keep)?;
+
+    if let Some(part) = options.part {
+        let json = PartJson {
+            schema: PART_SCHEMA.into(),
+            gestadapt_version: env!("CARGO_PKG_VERSION").into(),
+            part,
+            config: config.clone(),
+            models: plan.models.clone(),
+            expected: plan.jobs.iter().map(|(r, _)| r.id.clone()).collect(),
+            reports: reports.clone(),
+            skipped: skipped.clone(),
+        };
+        write_json(&out.join("part.json"), &json)?;
+    }
+    let spills: Vec<(RecordingReport, PathBuf)> = reports
+        .into_iter()
+        .map(|r| {
+            let path = recording::spill_path(&spill_dir, &r.id);
+            (r, path)
+        })
+        .collect();
+    let build = match options.part {
+        // A part stops at its spills; merge packs them.
+        Some(_) => {
+            let reports: Vec<RecordingReport> = spills.iter().map(|(r, _)| r.clone()).collect();
+            summarise(config, plan.models, &reports, skipped, Vec::new())
+        }
+        None => {
+            let build = finish(out, config, plan.models, spills, skipped, options.jobs)?;
+            // The shards hold every window now; a rerun checks build.json.
+            remove_spills(&spill_dir, &BTreeSet::new())?;
+            build
+        }
+    };
+    write_run_json(out, "build", started, options.jobs, built, reused)?;
+    Ok(Outcome {
+        build,
+        built,
+        reused,
+    })
+}
+
+/// Packs the spills of part builds into `out`, byte for byte as one build
+/// of all their recordings would.
+pub fn merge(parts: &[PathBuf], out: &Path, jobs: Option<usize>) -> Result<Outcome, BuildError> {
+    let started = Instant::now();
+    let mut jsons: Vec<(PathBuf, PartJson)> = Vec::new();
+    for dir in parts {
+        let path = dir.join("part.json");
+        let text = std::fs::read_to_string(&path).map_err(io_error(&path))?;
+        let json: PartJson = serde_json::from_str(&text)
+            .map_err(|e| BuildError::Inputs(format!("{}: {e}", path.display())))?;
+        jsons.push((dir.clone(), json));
+    }
+    let Some((_, first)) = jsons.first() else {
+        return Err(BuildError::Inputs("merge needs at least one part".into()));
+    };
+    let first = first.clone();
+    let mut seen = BTreeSet::new();
+    for (dir, json) in &jsons {
+        let same = json.config == first.config
+            && json.models == first.models
+            && json.expected == first.expected
+            && json.gestadapt_version == first.gestadapt_version
+            && json.part.count == first.part.count;
+        if !same {
+            return Err(BuildError::Inputs(format!(
+                "{} is a part of another build (its config, models, recordings or part count differ)",
+                dir.display()
+            )));
+        }
+        if !seen.insert(json.part.index) {
+            return Err(BuildError::Inputs(format!(
+                "part {}/{} is given twice",
+                json.part.index, json.part.count
+            )));
+        }
+    }
+    let missing: Vec<String> = (1..=first.part.count)
+        .filter(|i| !seen.contains(i))
+        .map(|i| format!("{i}/{}", first.part.count))
+        .collect();
+    if !missing.is_empty() {
+        return Err(BuildError::Inputs(format!(
+            "parts missing: {}",
+            missing.join(", ")
+        )));
+    }
+    let mut spills = Vec::new();
+    let mut skipped = BTreeSet::new();
+    for (dir, json) in &jsons {
+        for report in &json.reports {
+            spills.push((
+                report.clone(),
+                recording::spill_path(&dir.join("spill"), &report.id),
+            ));
+        }
+        skipped.extend(json.skipped.iter().cloned());
+    }
+    spills.sort_by(|a, b| a.0.id.cmp(&b.0.id));
+    std::fs::create_dir_all(out).map_err(io_error(out))?;
+    for dir in [out.to_path_buf(), out.join("train"), out.join("test")] {
+        remove_partials(&dir)?;
+    }
+    let build = finish(
+        out,
+        &first.config,
+        first.models.clone(),
+        spills,
+        skipped.into_iter().collect(),
+        jobs,
+    )?;
+    write_run_json(out, "merge", started, jobs, 0, 0)?;
+    Ok(Outcome {
+        build,
+        built: 0,
+        reused: 0,
+    })
+}
+
+/// Packs the spills (sorted by id) per split and writes `build.json`.
+fn finish(
+    out: &Path,
+    config: &BuildConfig,
+    models: BTreeMap<String, String>,
+    spills: Vec<(RecordingReport, PathBuf)>,
+    skipped: Vec<Skipped>,
+    jobs: Option<usize>,
+) -> Result<BuildJson, BuildError> {
+    let paths: BTreeMap<String, PathBuf> = spills
+        .iter()
+        .map(|(r, path)| (r.id.clone(), path.clone()))
+        .collect();
+    let read = |report: &RecordingReport, offset: u64, rows: u64| {
+        let path = &paths[&report.id];
+        spill::read_windows(path, offset, rows)
+            .map_err(|e| std::io::Error::new(e.kind(), format!("{}: {e}", path.display())))
+    };
+    let reports = spills.into_iter().map(|(r, _)| r).collect();
+    assemble(out, config, models, reports, skipped, &read, jobs)
+}
+
+/// Writes a finished build into `out` from recordings whose windows are
+/// already cut: packs each split's windows (recordings in id order) into
+/// shards and writes `build.json`. The build uses it over its spills; tools
+/// and tests that make windows without native recordings (constructed
+/// builds, the stats benchmark) call it with their own `windows`.
+pub fn assemble(
+    out: &Path,
+    config: &BuildConfig,
+    models: BTreeMap<String, String>,
+    mut reports: Vec<RecordingReport>,
+    skipped: Vec<Skipped>,
+    windows: pack::WindowSource,
+    jobs: Option<usize>,
+) -> Result<BuildJson, BuildError> {
+    config.validate().map_err(BuildError::Inputs)?;
+    reports.sort_by(|a, b| a.id.cmp(&b.id));
+    let of_split = |split: &str| -> Vec<&RecordingReport> {
+        reports.iter().filter(|r| r.split == split).collect()
+    };
+    let (test, train) = (of_split("test"), of_split("train"));
+    let shards = on_pool(jobs, || -> Result<Vec<ShardEntry>, shard::ShardError> {
+        let mut shards = pack::pack(out, "test", &test, windows, config)?;
+        shards.extend(pack::pack(out, "train", &train, windows, config)?);
+        Ok(shards)
+    })??;
+    let build = summarise(config, models, &reports, skipped, shards);
+    write_json(&out.join("build.json"), &build)?;
+    Ok(build)
+}
+
+fn summarise(
+    config: &BuildConfig,
+    models: BTreeMap<String, String>,
+    reports: &[RecordingReport],
+    mut skipped: Vec<Skipped>,
+    shards: Vec<ShardEntry>,
+) -> BuildJson {
+    skipped.sort();
+    let mut corpora: BTreeMap<String, CorpusSummary> = BTreeMap::new();
+    let mut total = CorpusSummary::default();
+    for report in reports {
+        for summary in [
+            corpora.entry(report.corpus.clone()).or_default(),
+            &mut total,
+        ] {
+            summary.recordings += 1;
+            summary.hours += report.hours();
+            summary.windows += report.funnel.kept;
+            match report.split.as_str() {
+                "test" => summary.test_windows += report.funnel.kept,
+                _ => summary.train_windows += report.funnel.kept,
+            }
+            summary.funnel.add(&report.funnel);
+        }
+    }
+    for skip in &skipped {
+        corpora
+            .entry(skip.corpus.clone())
+            .or_default()
+            .skipped
+            .push(skip.clone());
+        total.skipped.push(skip.clone());
+    }
+    BuildJson {
+        schema: BUILD_SCHEMA.into(),
+        gestadapt_version: env!("CARGO_PKG_VERSION").into(),
+        shard_schema: shard::SCHEMA_VERSION.into(),
+        config: config.clone(),
+        inputs: Inputs {
+            models,
+            recordings: reports
+                .iter()
+                .map(|r| InputRecording {
+                    id: r.id.clone(),
+                    split: r.split.clone(),
+                    motion_sha256: r.motion_sha256.clone(),
+                    audio_sha256: r.audio_sha256.clone(),
+                    windows: r.funnel.kept,
+                })
+                .collect(),
+        },
+        shards,
+        corpora,
+        total,
+    }
+}
+
+fn write_json(path: &Path, value: &impl Serialize) -> Result<(), BuildError> {
+    let text = serde_json::to_string_pretty(value)? + "\n";
+    gestadapt_formats::atomic::write(path, text.as_bytes()).map_err(io_error(path))
+}
+
+/// `run.json`: the facts of this run that `build.json` must not hold.
+fn write_run_json(
+    out: &Path,
+    command: &str,
+    started: Instant,
+    jobs: Option<usize>,
+    built: usize,
+    reused: usize,
+) -> Result<(), BuildError> {
+    let since_epoch = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs())
+        .unwrap_or(0);
+    let host = std::fs::read_to_string("/etc/hostname")
+        .map(|h| h.trim().to_string())
+        .unwrap_or_default();
+    let json = serde_json::json!({
+        "command": command,
+        "gestadapt_version": env!("CARGO_PKG_VERSION"),
+        "finished_unix_s": since_epoch,
+        "seconds": started.elapsed().as_secs_f64(),
+        "threads": jobs.unwrap_or_else(rayon::current_num_threads),
+        "host": host,
+        "recordings_built": built,
+        "recordings_reused": reused,
+    });
+    write_json(&out.join("run.json"), &json)
+}

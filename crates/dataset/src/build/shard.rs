@@ -1,0 +1,230 @@
+//! The shard format (`schemas/shard.json`): one Parquet row per window,
+//! self-contained for training, and its atomic writer.
+//!
+//! Columns: `corpus`, `recording`, `speaker`, `split` (utf8), `start_frame`
+//! (int32), `motion` FixedSizeList<f32, 34·123> (frame-major), `wrists`
+//! FixedSizeList<f32, 34·6>, `envelope` and `body_envelope`
+//! FixedSizeList<f32, 6>, `audio` FixedSizeList<i16, 36266>. Shapes, rates
+//! and the schema version are in the key-value metadata.
+
+use std::collections::HashMap;
+use std::fs::File;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use arrow::array::{
+    ArrayRef, FixedSizeListArray, Float32Array, Int16Array, Int32Array, RecordBatch, StringArray,
+};
+use arrow::datatypes::{DataType, Field, Schema, SchemaRef};
+use parquet::arrow::ArrowWriter;
+use parquet::basic::{Compression, ZstdLevel};
+use parquet::file::properties::{EnabledStatistics, WriterProperties};
+use parquet::schema::types::ColumnPath;
+use tempfile::NamedTempFile;
+
+use crate::build::window::{Window, AUDIO_SAMPLES, HISTORY, STORED, TARGET};
+use crate::features::FEATURE_DIM;
+
+/// Version stamped in every shard's `gestadapt.schema` key.
+pub const SCHEMA_VERSION: &str = "gestadapt.shard/1";
+
+/// A shard or spill that cannot be written or read.
+pub type ShardError = crate::parquet_file::ParquetFileError;
+
+/// The scalar columns readers filter on.
+const LABEL_COLUMNS: [&str; 5] = ["corpus", "recording", "speaker", "split", "start_frame"];
+
+fn list_field(name: &str, item: DataType, size: usize) -> Field {
+    let item = Field::new("item", item, false);
+    Field::new(
+        name,
+        DataType::FixedSizeList(Arc::new(item), size as i32),
+        false,
+    )
+}
+
+/// The Arrow schema of a shard, with its metadata.
+pub fn arrow_schema() -> Schema {
+    let metadata: HashMap<String, String> = [
+        ("gestadapt.schema", SCHEMA_VERSION.to_string()),
+        ("fps", "15".into()),
+        ("history_frames", HISTORY.to_string()),
+        ("target_frames", TARGET.to_string()),
+        ("motion_shape", format!("[{STORED}, {FEATURE_DIM}]")),
+        ("wrists_shape", format!("[{STORED}, 2, 3]")),
+        ("envelope_shape", "[6]".into()),
+        ("audio_rate_hz", "16000".into()),
+        ("audio_shape", format!("[{AUDIO_SAMPLES}]")),
+    ]
+    .into_iter()
+    .map(|(k, v)| (k.to_string(), v))
+    .collect();
+    Schema::new(vec![
+        Field::new("corpus", DataType::Utf8, false),
+        Field::new("recording", DataType::Utf8, false),
+        Field::new("speaker", DataType::Utf8, false),
+        Field::new("split", DataType::Utf8, false),
+        Field::new("start_frame", DataType::Int32, false),
+        list_field("motion", DataType::Float32, STORED * FEATURE_DIM),
+        list_field("wrists", DataType::Float32, STORED * 6),
+        list_field("envelope", DataType::Float32, 6),
+        list_field("body_envelope", DataType::Float32, 6),
+        list_field("audio", DataType::Int16, AUDIO_SAMPLES),
+    ])
+    .with_metadata(metadata)
+}
+
+fn f32_list(values: Vec<f32>, size: usize) -> ArrayRef {
+    let item = Arc::new(Field::new("item", DataType::Float32, false));
+    Arc::new(FixedSizeListArray::new(
+        item,
+        size as i32,
+        Arc::new(Float32Array::from(values)),
+        None,
+    ))
+}
+
+/// What every row of one recording shares.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RowLabels {
+    pub corpus: String,
+    pub recording: String,
+    pub speaker: String,
+    pub split: String,
+}
+
+/// A record batch of `rows`, each a window with its recording's labels.
+pub fn batch(schema: &SchemaRef, rows: &[(&RowLabels, Window)]) -> RecordBatch {
+    let text = |f: &dyn Fn(&RowLabels) -> &str| -> ArrayRef {
+        Arc::new(StringArray::from_iter_values(
+            rows.iter().map(|(l, _)| f(l)),
+        ))
+    };
+    let gather = |f: &dyn Fn(&Window) -> &[f32]| -> Vec<f32> {
+        rows.iter()
+            .flat_map(|(_, w)| f(w).iter().copied())
+            .collect()
+    };
+    let audio: Vec<i16> = rows
+        .iter()
+        .flat_map(|(_, w)| w.audio.iter().copied())
+        .collect();
+    let item = Arc::new(Field::new("item", DataType::Int16, false));
+    let columns: Vec<ArrayRef> = vec![
+        text(&|l| &l.corpus),
+        text(&|l| &l.recording),
+        text(&|l| &l.speaker),
+        text(&|l| &l.split),
+        Arc::new(Int32Array::from_iter_values(
+            rows.iter().map(|(_, w)| w.start_frame as i32),
+        )),
+        f32_list(gather(&|w| &w.motion), STORED * FEATURE_DIM),
+        f32_list(gather(&|w| &w.wrists), STORED * 6),
+        f32_list(gather(&|w| &w.envelope), 6),
+        f32_list(gather(&|w| &w.body_envelope), 6),
+        Arc::new(FixedSizeListArray::new(
+            item,
+            AUDIO_SAMPLES as i32,
+            Arc::new(Int16Array::from(audio)),
+            None,
+        )),
+    ];
+    RecordBatch::try_new(schema.clone(), columns).expect("columns match the shard schema")
+}
+
+/// A Parquet file being written under a temporary name beside its target;
+/// [`ParquetOut::finish`] renames it into place. Dropped unfinished, the
+/// temporary file is removed.
+pub struct ParquetOut {
+    path: PathBuf,
+    temp: NamedTempFile,
+    schema: SchemaRef,
+    writer: ArrowWriter<File>,
+}
+
+impl ParquetOut {
+    /// Starts `path` with the shard schema plus `metadata`, compressed with
+    /// zstd at `level`, one row group per written batch.
+    pub fn create(
+        path: &Path,
+        metadata: HashMap<String, String>,
+        level: i32,
+    ) -> Result<ParquetOut, ShardError> {
+        let io = |source| ShardError::Io {
+            path: path.to_path_buf(),
+            source,
+        };
+        let mut schema = arrow_schema();
+        schema.metadata.extend(metadata);
+        // The arrays are motion and audio samples: dictionary encoding and
+        // min/max statistics only cost time there (18 % and 2 % of a build,
+        // measured), so they are kept for the label columns alone.
+        let mut props = WriterProperties::builder()
+            .set_compression(Compression::ZSTD(
+                ZstdLevel::try_new(level).map_err(|source| parquet_error(path, source))?,
+            ))
+            .set_dictionary_enabled(false)
+            .set_statistics_enabled(EnabledStatistics::None)
+            .set_created_by(format!("gestadapt {}", env!("CARGO_PKG_VERSION")));
+        for column in LABEL_COLUMNS {
+            props = props
+                .set_column_dictionary_enabled(ColumnPath::from(column), true)
+                .set_column_statistics_enabled(ColumnPath::from(column), EnabledStatistics::Chunk);
+        }
+        let props = props.build();
+        let temp = gestadapt_formats::atomic::temp_beside(path).map_err(io)?;
+        let file = temp.as_file().try_clone().map_err(io)?;
+        let schema = Arc::new(schema);
+        let writer = ArrowWriter::try_new(file, schema.clone(), Some(props))
+            .map_err(|source| parquet_error(path, source))?;
+        Ok(ParquetOut {
+            path: path.to_path_buf(),
+            temp,
+            schema,
+            writer,
+        })
+    }
+
+    pub fn schema(&self) -> SchemaRef {
+        self.schema.clone()
+    }
+
+    /// Adds a key-value pair to the file's footer metadata.
+    pub fn set_metadata(&mut self, key: &str, value: String) {
+        self.writer
+            .append_key_value_metadata(parquet::file::metadata::KeyValue::new(
+                key.to_string(),
+                value,
+            ));
+    }
+
+    /// Writes `batch` as one row group.
+    pub fn write_row_group(&mut self, batch: &RecordBatch) -> Result<(), ShardError> {
+        self.writer
+            .write(batch)
+            .and_then(|()| self.writer.flush())
+            .map_err(|source| parquet_error(&self.path, source))
+    }
+
+    /// Closes the file, syncs it and renames it into place.
+    pub fn finish(self) -> Result<(), ShardError> {
+        let path = self.path;
+        self.writer
+            .close()
+            .map_err(|source| parquet_error(&path, source))?;
+        let io = |source| ShardError::Io {
+            path: path.clone(),
+            source,
+        };
+        self.temp.as_file().sync_all().map_err(io)?;
+        self.temp.persist(&path).map_err(|e| io(e.error))?;
+        Ok(())
+    }
+}
+
+fn parquet_error(path: &Path, source: parquet::errors::ParquetError) -> ShardError {
+    ShardError::Parquet {
+        path: path.to_path_buf(),
+        source,
+    }
+}

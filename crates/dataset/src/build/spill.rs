@@ -1,0 +1,195 @@
+//! A recording's windows on disk between cutting and packing: fixed-size
+//! little-endian records (start frame, motion, wrists, envelopes, audio, in
+//! the shard's column order), then the recording's report as JSON, its
+//! length (u64) and a magic. The footer is written last, so a file without
+//! it is unfinished and is rebuilt.
+//!
+//! Spills are not compressed or Parquet-encoded: each is written once and
+//! read once, and doing either cost a third of a build (measured). The build
+//! removes them once its shards and `build.json` are written; a part build
+//! keeps them for `merge`.
+
+use std::fs::File;
+use std::io::{self, BufWriter, Read, Seek, SeekFrom, Write};
+use std::path::{Path, PathBuf};
+
+use tempfile::NamedTempFile;
+
+use crate::build::window::{Window, AUDIO_SAMPLES, STORED, WINDOW_BYTES};
+use crate::features::FEATURE_DIM;
+
+/// The last 8 bytes of a finished spill.
+const MAGIC: &[u8; 8] = b"GASPILL1";
+
+/// A spill being written under a temporary name beside its target.
+pub struct SpillWriter {
+    path: PathBuf,
+    temp: NamedTempFile,
+    out: BufWriter<File>,
+    record: Vec<u8>,
+}
+
+fn put_f32s(record: &mut Vec<u8>, values: &[f32]) {
+    for v in values {
+        record.extend_from_slice(&v.to_le_bytes());
+    }
+}
+
+impl SpillWriter {
+    pub fn create(path: &Path) -> io::Result<SpillWriter> {
+        let temp = gestadapt_formats::atomic::temp_beside(path)?;
+        let out = BufWriter::with_capacity(1 << 20, temp.as_file().try_clone()?);
+        Ok(SpillWriter {
+            path: path.to_path_buf(),
+            temp,
+            out,
+            record: Vec::with_capacity(WINDOW_BYTES),
+        })
+    }
+
+    /// Appends one window's record.
+    pub fn push(&mut self, w: &Window) -> io::Result<()> {
+        let r = &mut self.record;
+        r.clear();
+        r.extend_from_slice(&w.start_frame.to_le_bytes());
+        put_f32s(r, &w.motion);
+        put_f32s(r, &w.wrists);
+        put_f32s(r, &w.envelope);
+        put_f32s(r, &w.body_envelope);
+        for s in &w.audio {
+            r.extend_from_slice(&s.to_le_bytes());
+        }
+        debug_assert_eq!(r.len(), WINDOW_BYTES);
+        self.out.write_all(r)
+    }
+
+    /// Writes the footer (`report`, its length, the magic), syncs and
+    /// renames the file into place.
+    pub fn finish(mut self, report: &str) -> io::Result<()> {
+        self.out.write_all(report.as_bytes())?;
+        self.out.write_all(&(report.len() as u64).to_le_bytes())?;
+        self.out.write_all(MAGIC)?;
+        self.out.flush()?;
+        drop(self.out);
+        self.temp.as_file().sync_all()?;
+        self.temp.persist(&self.path).map_err(|e| e.error)?;
+        Ok(())
+    }
+}
+
+/// The footer text of a finished spill; `None` for anything else.
+pub fn read_footer(path: &Path) -> Option<String> {
+    let mut file = File::open(path).ok()?;
+    let len = file.metadata().ok()?.len();
+    if len < 16 {
+        return None;
+    }
+    let mut tail = [0u8; 16];
+    file.seek(SeekFrom::Start(len - 16)).ok()?;
+    file.read_exact(&mut tail).ok()?;
+    if &tail[8..] != MAGIC {
+        return None;
+    }
+    let text_len = u64::from_le_bytes(tail[..8].try_into().expect("8 bytes"));
+    let start = (len - 16).checked_sub(text_len)?;
+    if start % WINDOW_BYTES as u64 != 0 {
+        return None;
+    }
+    let mut text = vec![0u8; text_len as usize];
+    file.seek(SeekFrom::Start(start)).ok()?;
+    file.read_exact(&mut text).ok()?;
+    String::from_utf8(text).ok()
+}
+
+fn take_f32s(bytes: &[u8], count: usize, at: &mut usize) -> Vec<f32> {
+    let end = *at + 4 * count;
+    let values = bytes[*at..end]
+        .chunks_exact(4)
+        .map(|b| f32::from_le_bytes(b.try_into().expect("4 bytes")))
+        .collect();
+    *at = end;
+    values
+}
+
+fn six(values: Vec<f32>) -> [f32; 6] {
+    values.try_into().expect("six values")
+}
+
+/// Reads `rows` windows from record `offset` on.
+pub fn read_windows(path: &Path, offset: u64, rows: u64) -> io::Result<Vec<Window>> {
+    let mut file = File::open(path)?;
+    file.seek(SeekFrom::Start(offset * WINDOW_BYTES as u64))?;
+    let mut bytes = vec![0u8; rows as usize * WINDOW_BYTES];
+    file.read_exact(&mut bytes)?;
+    Ok(bytes
+        .chunks_exact(WINDOW_BYTES)
+        .map(|record| {
+            let mut at = 4;
+            let start_frame = u32::from_le_bytes(record[..4].try_into().expect("4 bytes"));
+            let motion = take_f32s(record, STORED * FEATURE_DIM, &mut at);
+            let wrists = take_f32s(record, STORED * 6, &mut at);
+            let envelope = six(take_f32s(record, 6, &mut at));
+            let body_envelope = six(take_f32s(record, 6, &mut at));
+            let audio = record[at..at + 2 * AUDIO_SAMPLES]
+                .chunks_exact(2)
+                .map(|b| i16::from_le_bytes([b[0], b[1]]))
+                .collect();
+            Window {
+                start_frame,
+                motion,
+                wrists,
+                envelope,
+                body_envelope,
+                audio,
+            }
+        })
+        .collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn window(k: u32) -> Window {
+        Window {
+            start_frame: k,
+            motion: (0..STORED * FEATURE_DIM)
+                .map(|i| i as f32 * 0.5 + k as f32)
+                .collect(),
+            wrists: (0..STORED * 6).map(|i| -(i as f32)).collect(),
+            envelope: [1.0, 2.0, 3.0, 4.0, 5.0, k as f32],
+            body_envelope: [-1.0; 6],
+            audio: (0..AUDIO_SAMPLES)
+                .map(|i| (i as i32 - 20_000) as i16)
+                .collect(),
+        }
+    }
+
+    #[test]
+    fn windows_and_the_footer_round_trip_and_unfinished_files_are_not_spills() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("r.spill");
+        let mut out = SpillWriter::create(&path).unwrap();
+        for k in 0..5 {
+            out.push(&window(k)).unwrap();
+        }
+        assert!(read_footer(&path).is_none(), "nothing there before finish");
+        out.finish("{\"id\":\"x\"}").unwrap();
+        assert_eq!(read_footer(&path).as_deref(), Some("{\"id\":\"x\"}"));
+        assert_eq!(
+            read_windows(&path, 1, 3).unwrap(),
+            (1..4).map(window).collect::<Vec<_>>()
+        );
+        assert_eq!(
+            std::fs::metadata(&path).unwrap().len(),
+            5 * WINDOW_BYTES as u64 + 10 + 16
+        );
+
+        // A file cut anywhere is not a finished spill.
+        let bytes = std::fs::read(&path).unwrap();
+        for cut in [0, 100, WINDOW_BYTES, bytes.len() - 1] {
+            std::fs::write(&path, &bytes[..cut]).unwrap();
+            assert!(read_footer(&path).is_none(), "cut at {cut}");
+        }
+    }
+}

@@ -1,0 +1,34 @@
+//! The dataset: from native recordings to the shards, and the contract the
+//! shards' consumers read them by.
+//!
+//! Data flows one way. A format reader (`gestadapt_formats`) yields source
+//! frames; [`load`] resamples them to 15 Hz ([`resample`]) and maps them onto
+//! the unified skeleton ([`skeleton`], [`unify`]) as a corpus spec says
+//! ([`spec`], [`smplx`] for the SMPL-X corpora); [`features`] encodes them into
+//! the 123-D representation, which [`motion_file`] stores, [`check`] measures
+//! and [`unified_bvh`] writes as BVH. [`inspect`], [`scan`] and [`split`] list
+//! and split the releases; [`build`] cuts windows into shards, with the speech
+//! of each window from [`audio`]. [`metrics`] and [`workspace`] hold the
+//! motion figures and the wrist boxes every stage shares; [`rng`] the seeded
+//! random stream; [`table`] and [`parquet_file`] the CSV and Parquet helpers.
+
+pub mod audio;
+pub mod build;
+pub mod check;
+pub mod features;
+pub mod inspect;
+pub mod load;
+pub mod metrics;
+pub mod motion_file;
+pub mod parquet_file;
+pub mod resample;
+pub mod rng;
+pub mod scan;
+pub mod skeleton;
+pub mod smplx;
+pub mod spec;
+pub mod split;
+pub mod table;
+pub mod unified_bvh;
+pub mod unify;
+pub mod workspace;

@@ -1,0 +1,103 @@
+//! The CSV tables the dataset build hands from one stage to the next (the
+//! scan table, the split table): rows of a serde struct, written atomically,
+//! read back with errors that name the file and the line.
+
+use std::io;
+use std::path::{Path, PathBuf};
+
+use serde::de::DeserializeOwned;
+use serde::Serialize;
+
+/// A table that cannot be written or read.
+#[derive(Debug, thiserror::Error)]
+pub enum TableError {
+    #[error("{}: {source}", path.display())]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: io::Error,
+    },
+    #[error("{}: {source}", path.display())]
+    Csv {
+        path: PathBuf,
+        #[source]
+        source: csv::Error,
+    },
+}
+
+/// Writes `rows` with a header line to `path`, through a temporary file.
+pub fn write<T: Serialize>(rows: &[T], path: &Path) -> Result<(), TableError> {
+    let io_error = |source| TableError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let temp = gestadapt_formats::atomic::temp_beside(path).map_err(io_error)?;
+    let mut writer = csv::Writer::from_writer(io::BufWriter::new(temp.as_file()));
+    for row in rows {
+        writer.serialize(row).map_err(|source| TableError::Csv {
+            path: path.to_path_buf(),
+            source,
+        })?;
+    }
+    writer.flush().map_err(io_error)?;
+    drop(writer);
+    temp.as_file().sync_all().map_err(io_error)?;
+    temp.persist(path).map_err(|e| io_error(e.error))?;
+    Ok(())
+}
+
+/// Reads a table written by [`write`]; columns are matched by name.
+pub fn read<T: DeserializeOwned>(path: &Path) -> Result<Vec<T>, TableError> {
+    let csv_error = |source| TableError::Csv {
+        path: path.to_path_buf(),
+        source,
+    };
+    let mut reader = csv::Reader::from_path(path).map_err(csv_error)?;
+    reader
+        .deserialize()
+        .collect::<Result<Vec<T>, _>>()
+        .map_err(csv_error)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[derive(Debug, PartialEq, Serialize, serde::Deserialize)]
+    struct Row {
+        name: String,
+        value: Option<f64>,
+    }
+
+    #[test]
+    fn rows_round_trip_and_bad_rows_name_the_file_and_line() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("t.csv");
+        let rows = vec![
+            Row {
+                name: "a, b".into(),
+                value: Some(1.5),
+            },
+            Row {
+                name: "c".into(),
+                value: None,
+            },
+        ];
+        write(&rows, &path).unwrap();
+        assert_eq!(
+            std::fs::read_to_string(&path).unwrap(),
+            "name,value\n\"a, b\",1.5\nc,\n"
+        );
+        assert_eq!(read::<Row>(&path).unwrap(), rows);
+        assert_eq!(
+            std::fs::read_dir(dir.path()).unwrap().count(),
+            1,
+            "no temporary file left"
+        );
+
+        std::fs::write(&path, "name,value\nx,not-a-number\n").unwrap();
+        let err = read::<Row>(&path).unwrap_err().to_string();
+        assert!(err.starts_with(&format!("{}:", path.display())), "{err}");
+        assert!(err.contains("line: 2"), "{err}");
+    }
+}

@@ -1,0 +1,569 @@
+//! The network's building blocks, each written from candle tensor
+//! operations whose gradients are correct on the CPU: linear layers, layer
+//! norm, softmax attention, the MLP, a 1-D convolution, the raw-audio
+//! encoder and the workspace tokens.
+//!
+//! candle 0.11 has fused versions of several of these whose backward pass
+//! is missing or wrong on the CPU (`research/model-metrics.md` §4): fused
+//! layer norm and `softmax_last_dim` cut the graph, `conv1d`'s kernel
+//! gradient is wrong, and `Linear` on a transposed 3-D input returns
+//! garbage. So layer norm and softmax are composed, the convolution is
+//! im2col plus a matrix product, and every matrix product here runs on a
+//! contiguous 2-D or 4-D operand. Each block's gradients are checked
+//! against finite differences in the tests below.
+
+use candle_core::{Result, Tensor, D};
+
+use super::params::{Init, Made, Params};
+
+/// `y = x W + b` over the last dimension; `W` is stored (in, out).
+pub struct Linear {
+    w: Tensor,
+    b: Tensor,
+}
+
+impl Linear {
+    /// PyTorch's default initialisation: both W and b from U(±1/√in).
+    pub fn new(p: &mut Params, name: &str, d_in: usize, d_out: usize) -> Made<Linear> {
+        let a = 1.0 / (d_in as f64).sqrt();
+        Ok(Linear {
+            w: p.get(&format!("{name}.w"), &[d_in, d_out], Init::Uniform(a))?,
+            b: p.get(&format!("{name}.b"), &[d_out], Init::Uniform(a))?,
+        })
+    }
+
+    pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
+        let dims = x.dims().to_vec();
+        let (lead, d_in) = dims.split_at(dims.len() - 1);
+        let rows: usize = lead.iter().product();
+        // reshape copies a non-contiguous input, so the product never sees
+        // the transposed strides candle's matmul mishandles.
+        let y = x
+            .reshape((rows, d_in[0]))?
+            .matmul(&self.w)?
+            .broadcast_add(&self.b)?;
+        let mut out = lead.to_vec();
+        out.push(self.w.dim(1)?);
+        y.reshape(out)
+    }
+}
+
+/// Layer normalisation over the last dimension, composed from elementwise
+/// operations (candle's fused one has no backward pass).
+pub struct LayerNorm {
+    w: Tensor,
+    b: Tensor,
+}
+
+/// PyTorch's default epsilon.
+const LAYER_NORM_EPS: f64 = 1e-5;
+
+impl LayerNorm {
+    pub fn new(p: &mut Params, name: &str, d: usize) -> Made<LayerNorm> {
+        Ok(LayerNorm {
+            w: p.get(&format!("{name}.w"), &[d], Init::Constant(1.0))?,
+            b: p.get(&format!("{name}.b"), &[d], Init::Constant(0.0))?,
+        })
+    }
+
+    pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
+        let centred = x.broadcast_sub(&x.mean_keepdim(D::Minus1)?)?;
+        let variance = centred.sqr()?.mean_keepdim(D::Minus1)?;
+        let normed = centred.broadcast_div(&(variance + LAYER_NORM_EPS)?.sqrt()?)?;
+        normed.broadcast_mul(&self.w)?.broadcast_add(&self.b)
+    }
+}
+
+/// Softmax over the last dimension, composed (candle's fused
+/// `softmax_last_dim` has no backward pass). The subtracted maximum is
+/// detached: softmax does not depend on the shift, so neither does its
+/// gradient.
+pub fn softmax(x: &Tensor) -> Result<Tensor> {
+    let shifted = x.broadcast_sub(&x.max_keepdim(D::Minus1)?.detach())?;
+    let e = shifted.exp()?;
+    e.broadcast_div(&e.sum_keepdim(D::Minus1)?)
+}
+
+/// Multi-head attention: queries from `x`, keys and values from `context`
+/// (the same tensor for self-attention), each through its own projection.
+pub struct Attention {
+    q: Linear,
+    k: Linear,
+    v: Linear,
+    o: Linear,
+    heads: usize,
+}
+
+impl Attention {
+    pub fn new(p: &mut Params, name: &str, d: usize, heads: usize) -> Made<Attention> {
+        assert!(
+            d % heads == 0,
+            "{d} channels do not split into {heads} heads"
+        );
+        Ok(Attention {
+            q: Linear::new(p, &format!("{name}.q"), d, d)?,
+            k: Linear::new(p, &format!("{name}.k"), d, d)?,
+            v: Linear::new(p, &format!("{name}.v"), d, d)?,
+            o: Linear::new(p, &format!("{name}.o"), d, d)?,
+            heads,
+        })
+    }
+
+    /// `x` (B, T, D) attends to `context` (B, S, D); returns (B, T, D).
+    pub fn forward(&self, x: &Tensor, context: &Tensor) -> Result<Tensor> {
+        let (b, t, d) = x.dims3()?;
+        let s = context.dim(1)?;
+        let dh = d / self.heads;
+        // (B, L, D) → (B, H, L, dh), contiguous for the batched products.
+        let split = |y: Tensor, l: usize| -> Result<Tensor> {
+            y.reshape((b, l, self.heads, dh))?
+                .transpose(1, 2)?
+                .contiguous()
+        };
+        let q = split(self.q.forward(x)?, t)?;
+        let k = split(self.k.forward(context)?, s)?;
+        let v = split(self.v.forward(context)?, s)?;
+        let scores = (q.matmul(&k.transpose(2, 3)?.contiguous()?)? / (dh as f64).sqrt())?;
+        let mixed = softmax(&scores)?.matmul(&v)?; // (B, H, T, dh)
+        let merged = mixed.transpose(1, 2)?.contiguous()?.reshape((b, t, d))?;
+        self.o.forward(&merged)
+    }
+}
+
+/// Two linear layers with GELU (erf form, PyTorch's `nn.GELU()`) between.
+pub struct Mlp {
+    up: Linear,
+    down: Linear,
+}
+
+impl Mlp {
+    pub fn new(p: &mut Params, name: &str, d: usize, hidden: usize) -> Made<Mlp> {
+        Ok(Mlp {
+            up: Linear::new(p, &format!("{name}.up"), d, hidden)?,
+            down: Linear::new(p, &format!("{name}.down"), hidden, d)?,
+        })
+    }
+
+    pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
+        self.down.forward(&self.up.forward(x)?.gelu_erf()?)
+    }
+}
+
+/// max(x, 0) + slope · min(x, 0), from ReLUs (candle-core has no leaky ReLU).
+pub fn leaky_relu(x: &Tensor, slope: f64) -> Result<Tensor> {
+    x.relu()? - (x.neg()?.relu()? * slope)?
+}
+
+/// A 1-D convolution over (B, C_in, L) as im2col and one matrix product:
+/// pad, gather the K taps of every output position with `index_select`,
+/// multiply by the (C_in·K, C_out) kernel. candle's own `conv1d` has a
+/// wrong kernel gradient on the CPU.
+pub struct Conv1d {
+    w: Tensor,
+    b: Tensor,
+    kernel: usize,
+    stride: usize,
+    padding: usize,
+}
+
+impl Conv1d {
+    pub fn new(
+        p: &mut Params,
+        name: &str,
+        (c_in, c_out): (usize, usize),
+        kernel: usize,
+        stride: usize,
+        padding: usize,
+    ) -> Made<Conv1d> {
+        let a = 1.0 / ((c_in * kernel) as f64).sqrt();
+        Ok(Conv1d {
+            // Rows ordered (channel, tap), matching the gathered columns.
+            w: p.get(
+                &format!("{name}.w"),
+                &[c_in * kernel, c_out],
+                Init::Uniform(a),
+            )?,
+            b: p.get(&format!("{name}.b"), &[c_out], Init::Uniform(a))?,
+            kernel,
+            stride,
+            padding,
+        })
+    }
+
+    /// Output length for an input of `len`.
+    pub fn out_len(&self, len: usize) -> usize {
+        (len + 2 * self.padding - self.kernel) / self.stride + 1
+    }
+
+    /// (B, C_in, L) → (B, L_out, C_out): channels last, as the next layer
+    /// and the Transformer want them.
+    pub fn forward_channels_last(&self, x: &Tensor) -> Result<Tensor> {
+        let (b, c, l) = x.dims3()?;
+        let x = if self.padding > 0 {
+            x.pad_with_zeros(2, self.padding, self.padding)?
+        } else {
+            x.clone()
+        };
+        let out = self.out_len(l);
+        let taps: Vec<u32> = (0..out)
+            .flat_map(|t| (0..self.kernel).map(move |k| (t * self.stride + k) as u32))
+            .collect();
+        let taps = Tensor::from_vec(taps, out * self.kernel, x.device())?;
+        let columns = x
+            .index_select(&taps, 2)? // (B, C, out·K)
+            .reshape((b, c, out, self.kernel))?
+            .permute((0, 2, 1, 3))?
+            .contiguous()?
+            .reshape((b * out, c * self.kernel))?;
+        columns
+            .matmul(&self.w)?
+            .broadcast_add(&self.b)?
+            .reshape((b, out, self.w.dim(1)?))
+    }
+}
+
+/// The speech encoder trained with the model: four strided 1-D convolutions
+/// over the window's raw 16 kHz audio (the shape of Trimodal's
+/// `WavEncoder`: kernel 15, strides 5, 6, 6, 6, the first padded by 1,600),
+/// leaky ReLU (slope 0.3) between them, ending in one feature per motion
+/// frame: 36,266 samples → 7,891 → 1,313 → 217 → 34 frames. Trimodal's batch
+/// norms are left out: the model has no other batch statistics, and leaving
+/// them out keeps training and sampling the same function.
+pub struct AudioEncoder {
+    convs: Vec<Conv1d>,
+}
+
+/// Kernel, stride and padding of the four layers.
+const AUDIO_LAYERS: [(usize, usize, usize); 4] =
+    [(15, 5, 1600), (15, 6, 0), (15, 6, 0), (15, 6, 0)];
+const AUDIO_SLOPE: f64 = 0.3;
+
+impl AudioEncoder {
+    /// `channels`: the widths of the first three layers; the last one's is
+    /// `dim`.
+    pub fn new(p: &mut Params, name: &str, channels: [usize; 3], dim: usize) -> Made<AudioEncoder> {
+        let widths = [1, channels[0], channels[1], channels[2], dim];
+        let convs = AUDIO_LAYERS
+            .iter()
+            .enumerate()
+            .map(|(i, &(k, s, pad))| {
+                Conv1d::new(
+                    p,
+                    &format!("{name}.conv{i}"),
+                    (widths[i], widths[i + 1]),
+                    k,
+                    s,
+                    pad,
+                )
+            })
+            .collect::<Made<_>>()?;
+        Ok(AudioEncoder { convs })
+    }
+
+    /// Frames produced from `samples` of audio.
+    pub fn frames(&self, samples: usize) -> usize {
+        self.convs.iter().fold(samples, |l, c| c.out_len(l))
+    }
+
+    /// (B, samples) in [−1, 1] → (B, frames, dim).
+    pub fn forward(&self, audio: &Tensor) -> Result<Tensor> {
+        let mut x = audio.unsqueeze(1)?; // (B, 1, L)
+        for (i, conv) in self.convs.iter().enumerate() {
+            let y = conv.forward_channels_last(&x)?; // (B, L', C)
+            if i + 1 == self.convs.len() {
+                return Ok(y);
+            }
+            x = leaky_relu(&y, AUDIO_SLOPE)?.transpose(1, 2)?.contiguous()?;
+        }
+        unreachable!("the encoder has layers")
+    }
+}
+
+/// The six workspace tokens: each bound (lx, ux, ly, uy, lz, uz) through one
+/// shared MLP (1 → D → D, SiLU), plus a learned embedding saying which
+/// boundary it is.
+pub struct WorkspaceTokens {
+    up: Linear,
+    down: Linear,
+    identity: Tensor,
+}
+
+impl WorkspaceTokens {
+    pub fn new(p: &mut Params, name: &str, d: usize) -> Made<WorkspaceTokens> {
+        Ok(WorkspaceTokens {
+            up: Linear::new(p, &format!("{name}.up"), 1, d)?,
+            down: Linear::new(p, &format!("{name}.down"), d, d)?,
+            identity: p.get(&format!("{name}.identity"), &[6, d], Init::Normal(0.02))?,
+        })
+    }
+
+    /// (B, 6) bounds → (B, 6, D) tokens.
+    pub fn forward(&self, bounds: &Tensor) -> Result<Tensor> {
+        let h = self.up.forward(&bounds.unsqueeze(2)?)?.silu()?;
+        self.down.forward(&h)?.broadcast_add(&self.identity)
+    }
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+    use candle_core::{DType, Device, Var};
+    use gestadapt_dataset::rng::Rng;
+
+    pub(crate) fn f64_params(seed: u64) -> Params {
+        Params::fresh(Rng::new(seed), DType::F64, &Device::Cpu)
+    }
+
+    pub(crate) fn random(rng: &mut Rng, shape: &[usize], scale: f64) -> Tensor {
+        let n = shape.iter().product();
+        let v: Vec<f64> = rng.normals(n).iter().map(|&x| x as f64 * scale).collect();
+        Tensor::from_vec(v, shape, &Device::Cpu).unwrap()
+    }
+
+    /// Checks the gradient of `loss` (a scalar, f64) with respect to every
+    /// tensor in `vars` against central differences (step 1e-6) on up to
+    /// `probes` coordinates of each, to a relative 1e-6 of the gradient's
+    /// largest entry: f64 round-off over these graphs is ~1e-10, the
+    /// differences' truncation error ~1e-12 · third derivative.
+    pub(crate) fn check_gradients(
+        vars: &[(&str, Var)],
+        probes: usize,
+        loss: &dyn Fn() -> Result<Tensor>,
+    ) {
+        let grads = loss().unwrap().backward().unwrap();
+        let mut rng = Rng::new(99);
+        for (name, var) in vars {
+            let grad = grads
+                .get(var.as_tensor())
+                .unwrap_or_else(|| panic!("no gradient reaches `{name}`"));
+            let analytic = grad.flatten_all().unwrap().to_vec1::<f64>().unwrap();
+            let scale = analytic.iter().fold(0f64, |m, g| m.max(g.abs()));
+            assert!(scale > 0.0, "`{name}`: zero gradient");
+            let values = var.flatten_all().unwrap().to_vec1::<f64>().unwrap();
+            let shape = var.dims().to_vec();
+            let h = 1e-6;
+            for _ in 0..probes.min(values.len()) {
+                let i = rng.below(values.len() as u64) as usize;
+                let at = |delta: f64| -> f64 {
+                    let mut v = values.clone();
+                    v[i] += delta;
+                    var.set(&Tensor::from_vec(v, shape.as_slice(), &Device::Cpu).unwrap())
+                        .unwrap();
+                    loss().unwrap().to_scalar::<f64>().unwrap()
+                };
+                let numeric = (at(h) - at(-h)) / (2.0 * h);
+                var.set(&Tensor::from_vec(values.clone(), shape.as_slice(), &Device::Cpu).unwrap())
+                    .unwrap();
+                let error = (numeric - analytic[i]).abs() / scale;
+                assert!(
+                    error < 1e-6,
+                    "`{name}`[{i}]: analytic {} numeric {numeric} (relative error {error:.2e})",
+                    analytic[i]
+                );
+            }
+        }
+    }
+
+    /// A parameter of `p` by name, as the Var the gradient check perturbs.
+    pub(crate) fn var(p: &Params, name: &str) -> Var {
+        p.vars()
+            .iter()
+            .find(|(n, _)| n == name)
+            .unwrap_or_else(|| panic!("no parameter {name}"))
+            .1
+            .clone()
+    }
+
+    /// Σ out · r for a fixed random r: a scalar whose gradient is r pushed
+    /// back through the block, touching every output element.
+    pub(crate) fn projection(out: &Tensor, r: &Tensor) -> Result<Tensor> {
+        (out * r)?.sum_all()
+    }
+
+    #[test]
+    fn layer_norm_gradients_match_finite_differences() {
+        let mut p = f64_params(1);
+        let ln = LayerNorm::new(&mut p, "ln", 8).unwrap();
+        let mut rng = Rng::new(2);
+        // Move the scale and shift off 1 and 0 so their gradients are generic.
+        var(&p, "ln.w").set(&random(&mut rng, &[8], 1.0)).unwrap();
+        var(&p, "ln.b").set(&random(&mut rng, &[8], 1.0)).unwrap();
+        let x = Var::from_tensor(&random(&mut rng, &[2, 3, 8], 2.0)).unwrap();
+        let r = random(&mut rng, &[2, 3, 8], 1.0);
+        // The output is normalised: mean 0 and variance 1 before the affine.
+        let plain = LayerNorm::new(&mut f64_params(1), "ln", 8).unwrap();
+        let y = plain.forward(x.as_tensor()).unwrap();
+        let mean = y
+            .mean_keepdim(D::Minus1)
+            .unwrap()
+            .abs()
+            .unwrap()
+            .max_all()
+            .unwrap();
+        assert!(mean.to_scalar::<f64>().unwrap() < 1e-12);
+        let vars = [
+            ("x", x.clone()),
+            ("w", var(&p, "ln.w")),
+            ("b", var(&p, "ln.b")),
+        ];
+        check_gradients(&vars, 12, &|| projection(&ln.forward(x.as_tensor())?, &r));
+    }
+
+    #[test]
+    fn softmax_matches_its_definition_and_attention_gradients_match_finite_differences() {
+        let mut rng = Rng::new(3);
+        let x = random(&mut rng, &[2, 5], 3.0);
+        let s = softmax(&x).unwrap().to_vec2::<f64>().unwrap();
+        for (row, probs) in x.to_vec2::<f64>().unwrap().iter().zip(&s) {
+            let z: f64 = row.iter().map(|v| v.exp()).sum();
+            for (v, p) in row.iter().zip(probs) {
+                assert!((v.exp() / z - p).abs() < 1e-15);
+            }
+        }
+
+        let mut p = f64_params(4);
+        let attention = Attention::new(&mut p, "att", 8, 2).unwrap();
+        let x = Var::from_tensor(&random(&mut rng, &[2, 5, 8], 1.0)).unwrap();
+        let c = Var::from_tensor(&random(&mut rng, &[2, 6, 8], 1.0)).unwrap();
+        let r = random(&mut rng, &[2, 5, 8], 1.0);
+        let vars = [
+            ("x", x.clone()),
+            ("context", c.clone()),
+            ("q.w", var(&p, "att.q.w")),
+            ("k.w", var(&p, "att.k.w")),
+            ("v.b", var(&p, "att.v.b")),
+            ("o.w", var(&p, "att.o.w")),
+        ];
+        check_gradients(&vars, 10, &|| {
+            projection(&attention.forward(x.as_tensor(), c.as_tensor())?, &r)
+        });
+    }
+
+    /// Attention with one key is that key's value through the projections,
+    /// whatever the query: a value checked without candle's matmul.
+    #[test]
+    fn attention_to_a_single_token_returns_its_projected_value() {
+        let mut p = f64_params(5);
+        let attention = Attention::new(&mut p, "att", 4, 2).unwrap();
+        let mut rng = Rng::new(6);
+        let x = random(&mut rng, &[1, 3, 4], 1.0);
+        let c = random(&mut rng, &[1, 1, 4], 1.0);
+        let out = attention.forward(&x, &c).unwrap();
+        let expected = attention
+            .o
+            .forward(&attention.v.forward(&c).unwrap())
+            .unwrap();
+        let diff = out
+            .broadcast_sub(&expected)
+            .unwrap()
+            .abs()
+            .unwrap()
+            .max_all()
+            .unwrap();
+        assert!(diff.to_scalar::<f64>().unwrap() < 1e-12);
+    }
+
+    /// The im2col convolution against a direct loop over taps.
+    #[test]
+    fn conv1d_matches_a_direct_loop_and_its_gradients_match_finite_differences() {
+        let mut p = f64_params(7);
+        let conv = Conv1d::new(&mut p, "c", (3, 4), 5, 2, 3).unwrap();
+        let mut rng = Rng::new(8);
+        let x = random(&mut rng, &[2, 3, 17], 1.0);
+        let y = conv.forward_channels_last(&x).unwrap(); // (2, 10, 4)
+        assert_eq!(y.dims(), &[2, conv.out_len(17), 4]);
+        let xv = x.to_vec3::<f64>().unwrap();
+        let w = conv.w.to_vec2::<f64>().unwrap();
+        let b = conv.b.to_vec1::<f64>().unwrap();
+        let yv = y.to_vec3::<f64>().unwrap();
+        #[allow(clippy::needless_range_loop)] // the loop is the definition
+        for n in 0..2 {
+            for t in 0..conv.out_len(17) {
+                for o in 0..4 {
+                    let mut sum = b[o];
+                    for c in 0..3 {
+                        for k in 0..5 {
+                            let at = (t * 2 + k) as isize - 3;
+                            if (0..17).contains(&at) {
+                                sum += xv[n][c][at as usize] * w[c * 5 + k][o];
+                            }
+                        }
+                    }
+                    assert!((sum - yv[n][t][o]).abs() < 1e-12, "({n},{t},{o})");
+                }
+            }
+        }
+        let xv = Var::from_tensor(&x).unwrap();
+        let r = random(&mut rng, &[2, conv.out_len(17), 4], 1.0);
+        let vars = [
+            ("x", xv.clone()),
+            ("w", var(&p, "c.w")),
+            ("b", var(&p, "c.b")),
+        ];
+        check_gradients(&vars, 12, &|| {
+            projection(&conv.forward_channels_last(xv.as_tensor())?, &r)
+        });
+    }
+
+    #[test]
+    fn the_audio_encoder_makes_34_frames_and_its_gradients_match_finite_differences() {
+        let mut p = f64_params(9);
+        let encoder = AudioEncoder::new(&mut p, "audio", [2, 3, 3], 4).unwrap();
+        assert_eq!(
+            encoder.frames(gestadapt_dataset::build::window::AUDIO_SAMPLES),
+            34
+        );
+        let mut rng = Rng::new(10);
+        let audio = Var::from_tensor(&random(&mut rng, &[2, 36_266], 0.3)).unwrap();
+        let out = encoder.forward(audio.as_tensor()).unwrap();
+        assert_eq!(out.dims(), &[2, 34, 4]);
+        let r = random(&mut rng, &[2, 34, 4], 1.0);
+        let vars = [
+            ("audio", audio.clone()),
+            ("conv0.w", var(&p, "audio.conv0.w")),
+            ("conv1.w", var(&p, "audio.conv1.w")),
+            ("conv3.w", var(&p, "audio.conv3.w")),
+            ("conv3.b", var(&p, "audio.conv3.b")),
+        ];
+        check_gradients(&vars, 8, &|| {
+            projection(&encoder.forward(audio.as_tensor())?, &r)
+        });
+    }
+
+    #[test]
+    fn workspace_token_gradients_match_finite_differences() {
+        let mut p = f64_params(11);
+        let tokens = WorkspaceTokens::new(&mut p, "ws", 8).unwrap();
+        let mut rng = Rng::new(12);
+        let bounds = Var::from_tensor(&random(&mut rng, &[3, 6], 1.0)).unwrap();
+        let out = tokens.forward(bounds.as_tensor()).unwrap();
+        assert_eq!(out.dims(), &[3, 6, 8]);
+        let r = random(&mut rng, &[3, 6, 8], 1.0);
+        let vars = [
+            ("bounds", bounds.clone()),
+            ("up.w", var(&p, "ws.up.w")),
+            ("down.w", var(&p, "ws.down.w")),
+            ("identity", var(&p, "ws.identity")),
+        ];
+        check_gradients(&vars, 10, &|| {
+            projection(&tokens.forward(bounds.as_tensor())?, &r)
+        });
+    }
+
+    #[test]
+    fn mlp_and_leaky_relu_gradients_match_finite_differences() {
+        let mut p = f64_params(13);
+        let mlp = Mlp::new(&mut p, "mlp", 6, 10).unwrap();
+        let mut rng = Rng::new(14);
+        let x = Var::from_tensor(&random(&mut rng, &[4, 6], 1.0)).unwrap();
+        let r = random(&mut rng, &[4, 6], 1.0);
+        let vars = [
+            ("x", x.clone()),
+            ("up.w", var(&p, "mlp.up.w")),
+            ("down.b", var(&p, "mlp.down.b")),
+        ];
+        check_gradients(&vars, 10, &|| {
+            projection(&leaky_relu(&mlp.forward(x.as_tensor())?, 0.3)?, &r)
+        });
+    }
+}
