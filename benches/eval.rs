@@ -141,7 +141,7 @@ fn rendering(demo: &Path) {
 /// Our onsets and Fréchet distance against librosa's and scipy's on the
 /// same number of windows (the test split's audio; random 32-D features).
 fn side_by_side(root: &Path, build: &Path) {
-    let split = gestadapt_learning::train::reader::Split::open(build, "test").expect("test split");
+    let split = gestadapt_dataset::shard::reader::Split::open(build, "test").expect("test split");
     let ids: Vec<_> = split.entries.iter().map(|e| e.id).collect();
     let windows = split.read(&ids).expect("test windows");
     let audio: Vec<Vec<f32>> = windows

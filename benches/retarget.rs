@@ -17,8 +17,9 @@ use std::time::Instant;
 
 use gestadapt_dataset::load::load_segments;
 use gestadapt_dataset::motion_file::MotionFile;
+use gestadapt_dataset::skeleton::ARM_LENGTH_M;
 use gestadapt_dataset::spec::CorpusSpec;
-use gestadapt_robots::profile::{Profile, RawProfile, HUMAN_ARM_M};
+use gestadapt_robots::profile::{Profile, RawProfile};
 use gestadapt_robots::solve::{poses, Retargeter};
 use gestadapt_robots::targets::{self, FrameTarget};
 use gestadapt_robots::workspace::WorkspaceBox;
@@ -115,7 +116,7 @@ fn half_envelope(motion: &MotionFile) -> [f64; 6] {
     let (wrists, _) = motion.decoded();
     let mut out = [0.0; 6];
     for axis in 0..3 {
-        let values = wrists.chunks(3).map(|w| w[axis] as f64 / HUMAN_ARM_M);
+        let values = wrists.chunks(3).map(|w| w[axis] as f64 / ARM_LENGTH_M);
         let (lo, hi) = values.fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), v| {
             (l.min(v), h.max(v))
         });

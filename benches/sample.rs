@@ -16,8 +16,8 @@ use std::process::Command;
 use std::time::Instant;
 
 use candle_core::{DType, Device};
-use gestadapt_dataset::build::window::{AUDIO_SAMPLES, HISTORY};
 use gestadapt_dataset::rng::Rng;
+use gestadapt_dataset::shard::{AUDIO_SAMPLES, HISTORY};
 use gestadapt_learning::model::config::Config;
 use gestadapt_learning::model::data::Normaliser;
 use gestadapt_learning::model::diffusion::Schedule;

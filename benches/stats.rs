@@ -14,9 +14,10 @@ use std::time::Instant;
 
 use gestadapt_dataset::build::config::BuildConfig;
 use gestadapt_dataset::build::recording::RecordingReport;
-use gestadapt_dataset::build::window::{Funnel, Window, AUDIO_SAMPLES, HISTORY, STORED};
+use gestadapt_dataset::build::window::{Funnel, Window};
 use gestadapt_dataset::build::{assemble, BuildJson};
 use gestadapt_dataset::features::FEATURE_DIM;
+use gestadapt_dataset::shard::{AUDIO_SAMPLES, HISTORY, STORED};
 
 const CORPORA: [&str; 6] = [
     "beat",

@@ -12,8 +12,8 @@ use std::process::Command;
 use std::time::Instant;
 
 use candle_core::{DType, Device, Tensor};
-use gestadapt_dataset::build::window::{AUDIO_SAMPLES, HISTORY, TARGET};
 use gestadapt_dataset::rng::Rng;
+use gestadapt_dataset::shard::{AUDIO_SAMPLES, HISTORY, TARGET};
 use gestadapt_learning::model::config::Config;
 use gestadapt_learning::model::diffusion;
 use gestadapt_learning::model::network::{Denoiser, Inputs};

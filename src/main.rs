@@ -1,5 +1,5 @@
 //! The `gestadapt` command line: parses arguments, starts logging, runs one
-//! subcommand and maps its outcome to an exit code (`DESIGN.md`: 0 success,
+//! subcommand and maps its outcome to an exit code (the README's exit codes: 0 success,
 //! 2 usage or configuration error, 1 any other failure).
 
 mod cli;

@@ -8,7 +8,7 @@ pub const BEAT_SAMPLE: &str = "samples/beat/2_scott_0_1_1.bvh_rot_vis_15fps.bvh"
 pub const ZEGGS_SAMPLE: &str = "samples/zeggs/067_Speech_2_x_1_0.unifiedgesture_tposed_30fps.bvh";
 pub const TRINITY_SKELETON: &str = "samples/trinity/skeleton_genea2020_trinity.json";
 
-pub use gestadapt_testkit::{python_has, root, shared, skip};
+pub use gestadapt_testkit::{python_has, root, shared};
 
 /// Runs the `gestadapt` binary.
 pub fn gestadapt(args: &[&str]) -> Output {

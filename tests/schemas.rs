@@ -208,7 +208,7 @@ fn split_table_schema_matches_the_writer() {
 
 #[test]
 fn shard_schema_matches_the_writer() {
-    let schema = gestadapt_dataset::build::shard::arrow_schema();
+    let schema = gestadapt_dataset::shard::writer::arrow_schema();
     let meanings = [
         ("corpus", "the corpus spec's name"),
         ("recording", "recording id (schemas/scan-csv.json)"),
@@ -234,7 +234,7 @@ fn shard_schema_matches_the_writer() {
     check(
         "shard.json",
         json!({
-            "schema": gestadapt_dataset::build::shard::SCHEMA_VERSION,
+            "schema": gestadapt_dataset::shard::writer::SCHEMA_VERSION,
             "description": "one Parquet row per window (zstd; row groups of row_group_rows windows); train/shard-NNNNN.parquet and test/shard-NNNNN.parquet under the build directory, listed with rows and sha256 in build.json; shard k of a split holds that split's windows [k*R, (k+1)*R) in recording-id order, R = shard_mb*1e6/90128",
             "columns": columns,
             "metadata": metadata,

@@ -9,9 +9,10 @@ use std::process::Command;
 
 use gestadapt_dataset::build::config::BuildConfig;
 use gestadapt_dataset::build::recording::RecordingReport;
-use gestadapt_dataset::build::window::{Funnel, Window, AUDIO_SAMPLES, STORED};
+use gestadapt_dataset::build::window::{Funnel, Window};
 use gestadapt_dataset::build::{assemble, BuildJson};
 use gestadapt_dataset::features::FEATURE_DIM;
+use gestadapt_dataset::shard::{AUDIO_SAMPLES, STORED};
 use gestadapt_stats::compare::compare;
 use gestadapt_stats::{analyse, report, Report, StatsConfig};
 

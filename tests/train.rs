@@ -8,6 +8,7 @@ use std::sync::OnceLock;
 
 use gestadapt_dataset::build::BuildJson;
 use gestadapt_dataset::rng::Rng;
+use gestadapt_dataset::shard::reader::Reader;
 use gestadapt_learning::model::config::Config;
 use gestadapt_learning::model::data::to_representation;
 use gestadapt_learning::model::data::Batch;
@@ -15,7 +16,6 @@ use gestadapt_learning::model::diffusion::Schedule;
 use gestadapt_learning::model::network::Denoiser;
 use gestadapt_learning::model::params::Params;
 use gestadapt_learning::train::optimizer::AdamW;
-use gestadapt_learning::train::reader::Reader;
 use gestadapt_learning::train::{batch_loss, checkpoint, draw, measure_normaliser};
 
 use crate::common::{build_args, gestadapt, json, prepare, s};

@@ -528,7 +528,8 @@ fn loss_ends(log: &Path) -> anyhow::Result<(f64, f64, usize)> {
 /// box is half its wrist envelope, and retargets it onto the demo robot.
 fn retarget_take(beat_scan: &Path, dir: &Path) -> anyhow::Result<()> {
     use gestadapt_dataset::motion_file::MotionFile;
-    use gestadapt_robots::profile::{RawProfile, DEMO_URDF, HUMAN_ARM_M};
+    use gestadapt_dataset::skeleton::ARM_LENGTH_M;
+    use gestadapt_robots::profile::{RawProfile, DEMO_URDF};
     use gestadapt_robots::{output, retarget, Options};
 
     let rows: Vec<gestadapt_dataset::scan::Row> = gestadapt_dataset::table::read(beat_scan)?;
@@ -551,7 +552,7 @@ fn retarget_take(beat_scan: &Path, dir: &Path) -> anyhow::Result<()> {
     let (wrists, _) = motion.decoded();
     let mut workspace = [0f32; 6];
     for axis in 0..3 {
-        let values = wrists.chunks(3).map(|w| w[axis] / HUMAN_ARM_M as f32);
+        let values = wrists.chunks(3).map(|w| w[axis] / ARM_LENGTH_M as f32);
         let (lo, hi) = values.fold((f32::INFINITY, f32::NEG_INFINITY), |(l, h), v| {
             (l.min(v), h.max(v))
         });

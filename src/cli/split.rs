@@ -108,7 +108,7 @@ pub fn split(scans: &[PathBuf], config: &SplitConfig) -> anyhow::Result<Split> {
             corpus: r.corpus.clone(),
             id: r.id.clone(),
             group: r.group.clone(),
-            official: r.official_split.map(|l| l.side()),
+            official: r.official_split.map(Side::from),
         })
         .collect();
     let assignment = assign(&members, config);

@@ -5,8 +5,8 @@
 use std::path::PathBuf;
 
 use clap::Args;
+use gestadapt_dataset::shard::reader::ReaderError;
 use gestadapt_learning::model::config::{Config, Representation};
-use gestadapt_learning::train::reader::ReaderError;
 use gestadapt_learning::train::{train, Event, TrainError, TrainOptions};
 
 use super::{print_json, UsageError};

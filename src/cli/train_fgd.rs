@@ -5,8 +5,8 @@
 use std::path::PathBuf;
 
 use clap::Args;
+use gestadapt_dataset::shard::reader::ReaderError;
 use gestadapt_learning::fgd::train::{train, Event, FgdConfig, FgdError, Outcome, TrainOptions};
-use gestadapt_learning::train::reader::ReaderError;
 
 use super::{print_json, UsageError};
 

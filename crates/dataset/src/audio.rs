@@ -2,8 +2,7 @@
 //! resampling to the dataset's 16 kHz, int16 conversion and the silence
 //! measure the dataset filter uses.
 //!
-//! The corpora ship WAV in several shapes (shared/research/corpora-formats.md
-//! §1.4–§6.3): BEAT as PCM16, PCM24 or 32-bit float at 16 kHz mono, SHOW and
+//! The corpora ship WAV in several shapes: BEAT as PCM16, PCM24 or 32-bit float at 16 kHz mono, SHOW and
 //! Streamer at 22 kHz (the SHOW demos stereo), Trinity and ZEGGS at rates
 //! the header must tell. [`read_wav`] accepts PCM16, PCM24, PCM32 and
 //! float32 at any rate and channel count, in plain or
@@ -42,7 +41,7 @@ use std::path::{Path, PathBuf};
 use rubato::audioadapter_buffers::direct::InterleavedSlice;
 use rubato::{Fft, FixedSync, Indexing, Resampler, WindowFunction};
 
-/// The dataset's audio rate (DESIGN.md "Audio").
+/// The dataset's audio rate (docs/data-contract.md "Audio").
 pub const DATASET_RATE_HZ: u32 = 16_000;
 
 /// The frame length [`voiced_fraction`] is meant to be called with.

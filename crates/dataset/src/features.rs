@@ -1,7 +1,7 @@
 //! The 123-D factorized representation: encoder (38 positions → 123-D) and
 //! decoder (123-D → positions with given bone lengths, from spine3).
 //!
-//! Layout (`DESIGN.md`, `schemas/features.json`):
+//! Layout (`docs/data-contract.md`, `schemas/features.json`):
 //! - 0..21: seven unit bone directions in the canonical frame: spine3→neck,
 //!   neck→L shoulder, neck→R shoulder, L shoulder→elbow, L elbow→wrist,
 //!   R shoulder→elbow, R elbow→wrist;

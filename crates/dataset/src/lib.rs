@@ -24,6 +24,7 @@ pub mod parquet_file;
 pub mod resample;
 pub mod rng;
 pub mod scan;
+pub mod shard;
 pub mod skeleton;
 pub mod smplx;
 pub mod spec;

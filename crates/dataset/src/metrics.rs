@@ -1,4 +1,4 @@
-//! The motion metrics of `DESIGN.md`, defined once: Violation (how far the
+//! The motion metrics of `docs/data-contract.md`, defined once: Violation (how far the
 //! wrists leave a workspace box) and Jerk (the third difference of the wrist
 //! trajectories). `sample` reports them, `eval` reuses them, and `retarget`
 //! measures robot wrists with the same box distance.

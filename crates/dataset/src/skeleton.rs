@@ -1,7 +1,7 @@
 //! The unified 38-joint upper-body and hand skeleton every corpus is mapped onto.
 //!
 //! This module owns the joint order, the parent tree and the canonical bone
-//! lengths (HA2G's nominal lengths, `DESIGN.md`). `schemas/skeleton.json` is an
+//! lengths (HA2G's nominal lengths, `docs/data-contract.md`). `schemas/skeleton.json` is an
 //! export of these tables, kept equal to them by a test.
 //!
 //! Canonical frame: metres, +Y up, the subject faces +Z, the subject's left at
@@ -130,7 +130,7 @@ pub const PARENTS: [Option<usize>; JOINT_COUNT] = {
 
 /// Canonical length of the bone ending at each joint, in metres (0 for the root).
 ///
-/// HA2G's nominal lengths (`research/corpora-formats.md` §4): the arm
+/// HA2G's nominal lengths (the TED-Expressive code's): the arm
 /// shoulder→wrist is 0.36 + 0.33 = 0.69 m, the paper's canonical arm length.
 pub const CANONICAL_LENGTH_M: [f64; JOINT_COUNT] = {
     let mut lengths = [0.0; JOINT_COUNT];

@@ -12,6 +12,8 @@
 
 use std::collections::BTreeMap;
 
+use crate::spec::layout::OfficialLabel;
+
 /// A side of the split.
 #[derive(
     Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, serde::Serialize, serde::Deserialize,
@@ -20,6 +22,17 @@ use std::collections::BTreeMap;
 pub enum Side {
     Train,
     Test,
+}
+
+/// The dataset side a corpus's own label lands on: its validation part
+/// trains.
+impl From<OfficialLabel> for Side {
+    fn from(label: OfficialLabel) -> Side {
+        match label {
+            OfficialLabel::Train | OfficialLabel::Val => Side::Train,
+            OfficialLabel::Test => Side::Test,
+        }
+    }
 }
 
 impl Side {
@@ -38,7 +51,7 @@ pub struct Member {
     pub corpus: String,
     /// The recording id (`corpus/relative-path`), unique.
     pub id: String,
-    /// The split group (`DESIGN.md`): the id, except for mirrors and TED clips.
+    /// The split group (`docs/data-contract.md`): the id, except for mirrors and TED clips.
     pub group: String,
     /// The corpus's own split, where it has one.
     pub official: Option<Side>,

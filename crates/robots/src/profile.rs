@@ -17,7 +17,7 @@ use serde::Deserialize;
 
 use super::kinematics::{FrameId, Kinematics, KinematicsError};
 use super::settings::Settings;
-use gestadapt_dataset::skeleton::Side;
+use gestadapt_dataset::skeleton::{Side, ARM_LENGTH_M};
 
 /// The profiles shipped with the tool, by name.
 pub const BUILT_IN: [(&str, &str); 4] = [
@@ -29,10 +29,6 @@ pub const BUILT_IN: [(&str, &str); 4] = [
 
 /// The demo robot's URDF (our own model), shipped in the binary.
 pub const DEMO_URDF: &str = include_str!("../../../robots/demo/demo_humanoid.urdf");
-
-/// Length of the canonical human arm (shoulder→elbow 0.36 + elbow→wrist
-/// 0.33, `DESIGN.md`), metres: the unit of normalised workspace boxes.
-pub const HUMAN_ARM_M: f64 = 0.69;
 
 /// Canonical spine3→neck length, metres: places the human torso origin
 /// (spine3) below the shoulders.
@@ -325,7 +321,7 @@ impl RawProfile {
         }
         let [left, right] = &arms;
         let measured =
-            (left.upper_m + left.fore_m + right.upper_m + right.fore_m) / 2.0 / HUMAN_ARM_M;
+            (left.upper_m + left.fore_m + right.upper_m + right.fore_m) / 2.0 / ARM_LENGTH_M;
         let scale = self.scale.unwrap_or(measured);
         if !(scale.is_finite() && scale > 0.0) {
             return Err(invalid(format!("scale {scale} must be positive")));

@@ -1,4 +1,4 @@
-//! The per-tick QP (paper §IV-D, `research/retargeting.md` §3): GMR-style
+//! The per-tick QP (paper §IV-D): GMR-style
 //! differential IK over both arms with a soft wrist box and hard limits.
 //!
 //! Variables x = [Δq; s]: the joint step and, with a box, one slack per box

@@ -5,7 +5,9 @@
 
 use nalgebra::Vector3;
 
-use super::profile::{Profile, HUMAN_ARM_M};
+use gestadapt_dataset::skeleton::ARM_LENGTH_M;
+
+use super::profile::Profile;
 
 /// A box in the robot base frame, metres.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -24,7 +26,7 @@ impl WorkspaceBox {
     /// length and placed at its workspace origin.
     pub fn new(normalised: [f64; 6], profile: &Profile) -> Result<WorkspaceBox, WorkspaceError> {
         gestadapt_dataset::workspace::check(&normalised)?;
-        let metres = profile.scale * HUMAN_ARM_M;
+        let metres = profile.scale * ARM_LENGTH_M;
         let [lx, ux, ly, uy, lz, uz] = normalised;
         let origin = profile.workspace_origin_m;
         Ok(WorkspaceBox {
@@ -60,7 +62,7 @@ mod tests {
     fn a_normalised_box_lands_on_the_robot_axes_scaled_by_its_arm() {
         let profile = demo();
         // The demo arm is 0.30 + 0.27 m: the unit is 0.57 m on the robot.
-        assert!((profile.scale * HUMAN_ARM_M - 0.57).abs() < 1e-12);
+        assert!((profile.scale * ARM_LENGTH_M - 0.57).abs() < 1e-12);
         let b = WorkspaceBox::new([-0.1, 0.2, -0.3, 0.4, 0.5, 0.6], &profile).unwrap();
         let o = profile.workspace_origin_m;
         // Canonical z (forward) → robot x, x (left) → y, y (up) → z.

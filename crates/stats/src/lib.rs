@@ -26,8 +26,8 @@ use serde::{Deserialize, Serialize};
 
 use coverage::{Axis, Grid};
 use gestadapt_dataset::build::window::Funnel;
-use gestadapt_dataset::build::window::{HISTORY, STORED};
 use gestadapt_dataset::build::{BuildJson, CorpusSummary};
+use gestadapt_dataset::shard::{HISTORY, STORED};
 use gestadapt_dataset::skeleton::ARM_LENGTH_M;
 use integrity::ShardProblem;
 use read::Windows;

@@ -14,8 +14,8 @@ use polars::prelude::*;
 use rayon::prelude::*;
 
 use super::{StatsError, ENVELOPE_NAMES};
-use gestadapt_dataset::build::window::{HISTORY, STORED};
 use gestadapt_dataset::features::FEATURE_DIM;
+use gestadapt_dataset::shard::{column, HISTORY, STORED};
 
 /// Per-window columns of every listed shard, in build order (shards as
 /// `build.json` lists them, rows in file order).
@@ -52,7 +52,7 @@ impl Windows {
     /// The `corpus` label column (one row per window), for the polars tables.
     pub fn corpus_column(&self) -> &Column {
         self.labels
-            .column("corpus")
+            .column(column::CORPUS)
             .expect("the labels hold the corpus column")
     }
 
@@ -130,15 +130,15 @@ pub fn windows(
     };
     let mut columns = vec![
         col("file"),
-        col("corpus"),
-        col("recording"),
-        col("split"),
-        col("start_frame"),
-        col("envelope"),
-        col("body_envelope"),
+        col(column::CORPUS),
+        col(column::RECORDING),
+        col(column::SPLIT),
+        col(column::START_FRAME),
+        col(column::ENVELOPE),
+        col(column::BODY_ENVELOPE),
     ];
     if projection == Projection::EnvelopesAndWrists {
-        columns.push(col("wrists"));
+        columns.push(col(column::WRISTS));
     }
     let frame = LazyFrame::scan_parquet_files(paths.into_iter().collect(), args)
         .map_err(polars_error("scanning the shards"))?
@@ -160,12 +160,12 @@ pub fn windows(
             Ok(l)
         })
         .map_err(polars_error("label columns"))?;
-    let (corpora, corpus) = codes(strings(&frame, "corpus")?);
-    let (recordings, recording) = codes(strings(&frame, "recording")?);
+    let (corpora, corpus) = codes(strings(&frame, column::CORPUS)?);
+    let (recordings, recording) = codes(strings(&frame, column::RECORDING)?);
     let start_frame = frame
-        .column("start_frame")
+        .column(column::START_FRAME)
         .and_then(|c| c.i32().map(|a| a.iter().map(|v| v.unwrap_or(-1)).collect()))
-        .map_err(polars_error("start_frame"))?;
+        .map_err(polars_error(column::START_FRAME))?;
     Ok(Windows {
         corpus: corpus.into_iter().map(|c| c as u16).collect(),
         corpora,
@@ -174,11 +174,11 @@ pub fn windows(
         labels,
         start_frame,
         wrists: match projection {
-            Projection::EnvelopesAndWrists => floats(&frame, "wrists", STORED * 6)?,
+            Projection::EnvelopesAndWrists => floats(&frame, column::WRISTS, STORED * 6)?,
             Projection::Envelopes => Vec::new(),
         },
-        envelope: sixes(floats(&frame, "envelope", 6)?),
-        body_envelope: sixes(floats(&frame, "body_envelope", 6)?),
+        envelope: sixes(floats(&frame, column::ENVELOPE, 6)?),
+        body_envelope: sixes(floats(&frame, column::BODY_ENVELOPE, 6)?),
     })
 }
 

@@ -1,7 +1,7 @@
 //! BVH writers for the synthetic BEAT, Trinity and ZEGGS takes.
 //!
 //! Each corpus gets its real joint names, hierarchy, End Sites and channel
-//! order (research/corpora-formats.md §1.2, §5.2, §6.2); the OFFSETS are
+//! order; the OFFSETS are
 //! invented here (a plausible adult in cm, T-pose, facing +Z, +Y up) and
 //! copy nothing from any real file. An anatomical [`Pose`] becomes one
 //! rotation matrix per joint in its parent's frame, written as Euler angles

@@ -29,8 +29,7 @@
 //! (beat2smpl README), BEAT2's `<U9`/`<U7` string members ([`smplx`]).
 //! They change the bytes, never the decoded motion.
 //!
-//! The real Trinity audio rate is not known (research/corpora-formats.md
-//! §5.3): 48 kHz stereo is a choice here, so that readers exercise resampling
+//! The real Trinity audio rate is not documented by its release: 48 kHz stereo is a choice here, so that readers exercise resampling
 //! and mixdown. ZEGGS's native rate is not verified either (§6.3).
 
 pub mod bvh;

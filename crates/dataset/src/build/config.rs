@@ -125,7 +125,7 @@ impl BuildConfig {
 
     /// Windows per shard: the target size over one window's bytes.
     pub fn shard_rows(&self) -> usize {
-        ((self.shard_mb * 1e6 / crate::build::window::WINDOW_BYTES as f64) as usize).max(1)
+        ((self.shard_mb * 1e6 / crate::shard::WINDOW_BYTES as f64) as usize).max(1)
     }
 }
 

@@ -14,7 +14,7 @@
 pub mod config;
 pub mod pack;
 pub mod recording;
-pub mod shard;
+
 pub mod spill;
 pub mod window;
 
@@ -46,7 +46,7 @@ pub enum BuildError {
     #[error(transparent)]
     Table(#[from] crate::table::TableError),
     #[error(transparent)]
-    Shard(#[from] shard::ShardError),
+    Shard(#[from] crate::shard::ShardError),
     #[error("{}: {source}", path.display())]
     Io {
         path: PathBuf,
@@ -287,7 +287,7 @@ fn stamp(config: &BuildConfig, model: Option<&String>) -> String {
     let text = serde_json::json!({
         "config": config,
         "version": env!("CARGO_PKG_VERSION"),
-        "shard_schema": shard::SCHEMA_VERSION,
+        "shard_schema": crate::shard::SCHEMA_VERSION,
         "model": model,
     })
     .to_string();
@@ -645,11 +645,14 @@ pub fn assemble(
         reports.iter().filter(|r| r.split == split).collect()
     };
     let (test, train) = (of_split("test"), of_split("train"));
-    let shards = on_pool(jobs, || -> Result<Vec<ShardEntry>, shard::ShardError> {
-        let mut shards = pack::pack(out, "test", &test, windows, config)?;
-        shards.extend(pack::pack(out, "train", &train, windows, config)?);
-        Ok(shards)
-    })??;
+    let shards = on_pool(
+        jobs,
+        || -> Result<Vec<ShardEntry>, crate::shard::ShardError> {
+            let mut shards = pack::pack(out, "test", &test, windows, config)?;
+            shards.extend(pack::pack(out, "train", &train, windows, config)?);
+            Ok(shards)
+        },
+    )??;
     let build = summarise(config, models, &reports, skipped, shards);
     write_json(&out.join("build.json"), &build)?;
     Ok(build)
@@ -691,7 +694,7 @@ fn summarise(
     BuildJson {
         schema: BUILD_SCHEMA.into(),
         gestadapt_version: env!("CARGO_PKG_VERSION").into(),
-        shard_schema: shard::SCHEMA_VERSION.into(),
+        shard_schema: crate::shard::SCHEMA_VERSION.into(),
         config: config.clone(),
         inputs: Inputs {
             models,

@@ -15,8 +15,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::build::config::BuildConfig;
 use crate::build::recording::{file_sha256, RecordingReport};
-use crate::build::shard::{batch, ParquetOut, RowLabels, ShardError};
 use crate::build::window::Window;
+use crate::shard::writer::{batch, ParquetOut, RowLabels, ShardError};
 
 /// Windows [offset, offset + rows) of a recording (its report's
 /// `funnel.kept` windows, in start-frame order), from any thread.

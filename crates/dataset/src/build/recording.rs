@@ -12,12 +12,12 @@ use sha2::{Digest, Sha256};
 
 use crate::audio;
 use crate::build::config::BuildConfig;
-use crate::build::shard::RowLabels;
 use crate::build::spill::{self, SpillWriter};
 use crate::build::window::{cut, Funnel};
 use crate::features::Joints;
 use crate::load;
 use crate::scan::Row;
+use crate::shard::writer::RowLabels;
 use crate::spec::layout::AudioSource;
 use crate::spec::CorpusSpec;
 

@@ -15,8 +15,10 @@ use std::path::{Path, PathBuf};
 
 use tempfile::NamedTempFile;
 
-use crate::build::window::{Window, AUDIO_SAMPLES, STORED, WINDOW_BYTES};
+use crate::build::window::Window;
+
 use crate::features::FEATURE_DIM;
+use crate::shard::{AUDIO_SAMPLES, STORED, WINDOW_BYTES};
 
 /// The last 8 bytes of a finished spill.
 const MAGIC: &[u8; 8] = b"GASPILL1";

@@ -1,4 +1,4 @@
-//! Cutting one recording into training windows (paper §III-C, DESIGN.md
+//! Cutting one recording into training windows (paper §III-C, docs/data-contract.md
 //! "Windows, envelopes, filters"): candidates every `stride` frames, each
 //! re-expressed facing +Z at its last history frame, encoded to 123-D,
 //! decoded with the canonical lengths for its wrists and envelope, and
@@ -9,25 +9,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::build::config::BuildConfig;
 use crate::features::{self, Joints, FEATURE_DIM};
+use crate::shard::{audio_slice, HISTORY, SPAN, STORED};
 use crate::skeleton::{ARM_LENGTH_M, JOINT_COUNT, LEFT_WRIST, RIGHT_WRIST, SPINE3};
 use crate::unify::facing_yaw_rad;
-
-/// Observed frames before the target.
-pub const HISTORY: usize = 4;
-/// Frames the model generates.
-pub const TARGET: usize = 30;
-/// Frames after the target that only test the envelope's stability.
-pub const EXTENSION: usize = 4;
-/// Frames a window stores: history and target.
-pub const STORED: usize = HISTORY + TARGET;
-/// Frames a candidate needs.
-pub const SPAN: usize = STORED + EXTENSION;
-/// Audio samples of a window: its 34 frames at 16 kHz, 34·16000/15 rounded down.
-pub const AUDIO_SAMPLES: usize = STORED * 16_000 / 15;
-/// Uncompressed bytes of one window's arrays (motion, wrists, envelopes,
-/// audio, start frame), for sizing shards.
-pub const WINDOW_BYTES: usize =
-    STORED * FEATURE_DIM * 4 + STORED * 6 * 4 + 2 * 6 * 4 + AUDIO_SAMPLES * 2 + 4;
 
 /// Why a candidate is dropped, in the order the filters apply.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -149,18 +133,6 @@ fn normalise(frames: &[Joints]) -> Option<(Vec<[f64; FEATURE_DIM]>, Vec<Joints>)
     Some((encoded, decoded))
 }
 
-/// The window's audio: 36,266 samples from floor(start·16000/15), int16,
-/// zero past the end of the recording.
-pub fn audio_slice(audio_16k: &[f32], start_frame: usize) -> Vec<i16> {
-    let first = start_frame * 16_000 / 15;
-    let mut slice = vec![0.0f32; AUDIO_SAMPLES];
-    if first < audio_16k.len() {
-        let end = (first + AUDIO_SAMPLES).min(audio_16k.len());
-        slice[..end - first].copy_from_slice(&audio_16k[first..end]);
-    }
-    crate::audio::to_i16(&slice)
-}
-
 /// Cuts a recording: `timeline` is its 15 Hz frames in canonical axes and
 /// metres (`None` where the source has no frame), `audio_16k` its audio.
 /// Each kept window goes to `keep`, in start order.
@@ -233,7 +205,7 @@ fn window(
         return Err(DropReason::Stationary);
     }
 
-    let audio = audio_slice(audio_16k, start);
+    let audio = audio_slice(audio_16k, start as i64);
     let samples: Vec<f32> = audio.iter().map(|&s| s as f32 / 32_768.0).collect();
     let voiced = crate::audio::voiced_fraction(
         &samples,
@@ -273,6 +245,7 @@ fn window(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::shard::AUDIO_SAMPLES;
     use crate::skeleton::{CANONICAL_LENGTH_M, PARENTS, RIGHT_ELBOW};
 
     /// The hand-built T-pose with every bone at its canonical length, so
@@ -431,21 +404,5 @@ mod tests {
                 .all(|(p, q)| (p - q).abs() < 1e-5));
             assert_eq!(x.audio, y.audio);
         }
-    }
-
-    #[test]
-    fn a_click_lands_at_its_sample_of_each_window() {
-        // A click at 3.0 s (sample 48,000); a window starting at frame 40
-        // begins at sample floor(40·16000/15) = 42,666.
-        let mut audio = vec![0.0f32; 100_000];
-        audio[48_000] = 0.5;
-        let slice = audio_slice(&audio, 40);
-        assert_eq!(slice.len(), AUDIO_SAMPLES);
-        let loudest = (0..slice.len()).max_by_key(|&i| slice[i].abs()).unwrap();
-        assert_eq!((loudest, slice[loudest]), (48_000 - 42_666, 16_384));
-        // Past the end: zero padding.
-        let tail = audio_slice(&audio, 80);
-        assert!(tail[100_000 - 85_333..].iter().all(|&s| s == 0));
-        assert_eq!(audio_slice(&audio, 1000), vec![0; AUDIO_SAMPLES]);
     }
 }

@@ -25,16 +25,6 @@ pub enum OfficialLabel {
     Test,
 }
 
-impl OfficialLabel {
-    /// The dataset side this label lands on.
-    pub fn side(self) -> crate::split::Side {
-        match self {
-            OfficialLabel::Train | OfficialLabel::Val => crate::split::Side::Train,
-            OfficialLabel::Test => crate::split::Side::Test,
-        }
-    }
-}
-
 /// `[layout]` as written.
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]

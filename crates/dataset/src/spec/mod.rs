@@ -16,22 +16,9 @@ use serde::Deserialize;
 
 use crate::skeleton::{JOINT_COUNT, JOINT_NAMES};
 
-/// The corpus specs shipped with the tool, by name.
-const BUILTIN: &[(&str, &str)] = &[
-    ("beat", include_str!("../../../../loaders/beat.toml")),
-    ("beat2", include_str!("../../../../loaders/beat2.toml")),
-    ("show", include_str!("../../../../loaders/show.toml")),
-    (
-        "streamer",
-        include_str!("../../../../loaders/streamer.toml"),
-    ),
-    (
-        "ted_expressive",
-        include_str!("../../../../loaders/ted_expressive.toml"),
-    ),
-    ("trinity", include_str!("../../../../loaders/trinity.toml")),
-    ("zeggs", include_str!("../../../../loaders/zeggs.toml")),
-];
+/// The corpus specs shipped with the tool, by name: every
+/// `loaders/<name>.toml`, sorted (written by `build.rs`).
+const BUILTIN: &[(&str, &str)] = include!(concat!(env!("OUT_DIR"), "/builtin_specs.rs"));
 
 /// Names of the built-in corpus specs.
 pub fn builtin_names() -> impl Iterator<Item = &'static str> {
@@ -201,6 +188,8 @@ pub struct RawAxes {
 #[serde(deny_unknown_fields)]
 pub struct RawSpec {
     pub name: String,
+    /// How tables and figures name the corpus, e.g. "BEAT"; the name when absent.
+    pub title: Option<String>,
     pub format: Format,
     /// Native frame rate, used when neither `--fps` nor the file says.
     pub fps: f64,
@@ -222,6 +211,8 @@ pub struct RawSpec {
 #[derive(Clone, Debug, PartialEq)]
 pub struct CorpusSpec {
     pub name: String,
+    /// How tables and figures name the corpus.
+    pub title: String,
     pub format: Format,
     pub default_fps: f64,
     /// Multiply a source length by this to get metres.
@@ -317,6 +308,7 @@ impl CorpusSpec {
         };
         debug_assert_eq!(joints.len(), JOINT_COUNT);
         Ok(CorpusSpec {
+            title: raw.title.unwrap_or_else(|| raw.name.clone()),
             name: raw.name,
             format: raw.format,
             default_fps: raw.fps,

@@ -1,7 +1,6 @@
 //! BVH channels → local joint transforms → world positions.
 //!
-//! Convention (that of the public corpus code, `research/corpora-formats.md`
-//! §0, and of bvhio and PyMO): a joint's local transform is a translation by
+//! Convention (that of the public corpus code, and of bvhio and PyMO): a joint's local transform is a translation by
 //! its OFFSET, each axis with a position channel replaced by that channel,
 //! then the rotation channels composed in the order written,
 //! R = R_first · R_second · R_third, intrinsic, column vectors, degrees.

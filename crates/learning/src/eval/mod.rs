@@ -43,11 +43,12 @@ use crate::model::data::to_representation;
 use crate::sample::sampler::{Method, Request, Sampler, Settings};
 use crate::sample::{self, Frame};
 use crate::train::checkpoint::{self, CheckpointError, Loaded};
-use crate::train::reader::{Entry, ReaderError, Split};
-use gestadapt_dataset::build::window::{HISTORY, STORED};
 use gestadapt_dataset::features::FEATURE_DIM;
 use gestadapt_dataset::metrics::{self, FPS};
 use gestadapt_dataset::rng::Rng;
+use gestadapt_dataset::shard::reader::{Entry, ReaderError, Split};
+use gestadapt_dataset::shard::{HISTORY, STORED};
+use gestadapt_dataset::spec::CorpusSpec;
 
 /// Which box each window is generated in.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
@@ -300,19 +301,9 @@ fn frames_of(motion: &[f32]) -> Vec<Frame> {
         .collect()
 }
 
-/// The paper's name of a corpus (its id otherwise).
+/// A corpus's title as its built-in spec gives it (its id otherwise).
 fn corpus_title(id: &str) -> String {
-    match id {
-        "beat" => "BEAT",
-        "beat2" => "BEAT2",
-        "show" => "SHOW",
-        "streamer" => "Streamer",
-        "ted_expressive" => "TED",
-        "trinity" => "Trinity",
-        "zeggs" => "ZEGGS",
-        other => other,
-    }
-    .to_string()
+    CorpusSpec::find(id).map_or_else(|_| id.to_string(), |spec| spec.title)
 }
 
 /// A row's label from its checkpoint when none is given.
@@ -611,7 +602,7 @@ fn one_run(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::train::reader::RowId;
+    use gestadapt_dataset::shard::reader::RowId;
 
     fn entry(recording: &str) -> Entry {
         Entry {
@@ -659,8 +650,6 @@ mod tests {
         assert_eq!(target_time(HISTORY), 0.0);
         assert!((target_time(HISTORY + 15) - 1.0).abs() < 1e-12);
         // Silence has no onsets at all.
-        assert!(
-            target_onsets(&vec![0i16; gestadapt_dataset::build::window::AUDIO_SAMPLES]).is_empty()
-        );
+        assert!(target_onsets(&vec![0i16; gestadapt_dataset::shard::AUDIO_SAMPLES]).is_empty());
     }
 }

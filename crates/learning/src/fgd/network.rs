@@ -1,7 +1,7 @@
 //! The FGD feature extractor: a convolutional gesture autoencoder over
 //! 34-frame windows of the 123-D features, the shape of Trimodal's
 //! `PoseEncoderConv` / `PoseDecoderConv` (Yoon et al. 2020, which BEAT and
-//! DiffSHEG reuse; `research/model-metrics.md` §1.1), with batch norms.
+//! DiffSHEG reuse), with batch norms.
 //!
 //! Encoder, (B, 34, 123) normalised frames → (B, F):
 //! conv k3 → 32 → BN → leaky ReLU 0.2; conv k3 → 64 → BN → leaky ReLU;
@@ -27,8 +27,8 @@ use candle_core::{Result, Tensor};
 
 use crate::model::layers::{leaky_relu, Conv1d, Linear};
 use crate::model::params::{Init, Made, Params};
-use gestadapt_dataset::build::window::STORED;
 use gestadapt_dataset::features::FEATURE_DIM;
+use gestadapt_dataset::shard::STORED;
 
 /// PyTorch's default `BatchNorm1d` epsilon and momentum.
 const EPS: f64 = 1e-5;

@@ -30,10 +30,10 @@ use crate::model::config::{ConfigError, TrainConfig};
 use crate::model::data::{Moments, Normaliser};
 use crate::model::params::{self, Params, ParamsError};
 use crate::train::optimizer::{learning_rate, AdamW};
-use crate::train::reader::{Reader, ReaderError, Split};
 use gestadapt_dataset::build::BuildJson;
 use gestadapt_dataset::features::FEATURE_DIM;
 use gestadapt_dataset::rng::Rng;
+use gestadapt_dataset::shard::reader::{Reader, ReaderError, Split};
 
 /// The checkpoint's file name in the run directory.
 pub const FILE: &str = "fgd.safetensors";

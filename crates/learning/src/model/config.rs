@@ -13,7 +13,7 @@ pub enum Representation {
     /// The 123-D features: a 33-D body/palm head and a 90-D finger head.
     Factorised,
     /// The 111-D world-frame directions of the 37 unified bones, one head
-    /// (the paper's holistic ablation, DESIGN.md), derived on load.
+    /// (the paper's holistic ablation, docs/data-contract.md), derived on load.
     Holistic,
 }
 

@@ -6,8 +6,8 @@ use candle_core::{DType, Device, Result, Tensor};
 use nalgebra::Vector3;
 
 use super::config::Representation;
-use gestadapt_dataset::build::window::{AUDIO_SAMPLES, HISTORY, STORED};
 use gestadapt_dataset::features::{bone_directions, FEATURE_DIM};
+use gestadapt_dataset::shard::{AUDIO_SAMPLES, HISTORY, STORED};
 
 /// `motion` (frames × 123, frame-major) in `representation`: the features
 /// themselves, or the 111-D world-frame bone directions of the holistic

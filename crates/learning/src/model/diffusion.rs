@@ -147,7 +147,7 @@ mod tests {
         });
         assert_eq!(s.steps(), 500);
         assert_eq!((s.beta(1), s.beta(500)), (1e-4, 0.02));
-        // The values research/model-metrics.md §4.4 gives.
+        // The linear schedule's known values (β from 1e-4 to 0.02 over 500 steps).
         assert!((s.alpha_bar(1) - 0.9999).abs() < 1e-12);
         assert!((s.alpha_bar(250) - 0.280685).abs() < 1e-6);
         assert!((s.alpha_bar(500) - 0.006353).abs() < 1e-6);

@@ -4,7 +4,7 @@
 //! encoder and the workspace tokens.
 //!
 //! candle 0.11 has fused versions of several of these whose backward pass
-//! is missing or wrong on the CPU (`research/model-metrics.md` §4): fused
+//! is missing or wrong on the CPU: fused
 //! layer norm and `softmax_last_dim` cut the graph, `conv1d`'s kernel
 //! gradient is wrong, and `Linear` on a transposed 3-D input returns
 //! garbage. So layer norm and softmax are composed, the convolution is
@@ -509,10 +509,7 @@ pub(crate) mod tests {
     fn the_audio_encoder_makes_34_frames_and_its_gradients_match_finite_differences() {
         let mut p = f64_params(9);
         let encoder = AudioEncoder::new(&mut p, "audio", [2, 3, 3], 4).unwrap();
-        assert_eq!(
-            encoder.frames(gestadapt_dataset::build::window::AUDIO_SAMPLES),
-            34
-        );
+        assert_eq!(encoder.frames(gestadapt_dataset::shard::AUDIO_SAMPLES), 34);
         let mut rng = Rng::new(10);
         let audio = Var::from_tensor(&random(&mut rng, &[2, 36_266], 0.3)).unwrap();
         let out = encoder.forward(audio.as_tensor()).unwrap();

@@ -18,7 +18,7 @@ use candle_core::{DType, Device, Result, Tensor};
 use super::config::ModelConfig;
 use super::layers::{Attention, AudioEncoder, LayerNorm, Linear, Mlp, WorkspaceTokens};
 use super::params::{Init, Made, Params};
-use gestadapt_dataset::build::window::{HISTORY, STORED, TARGET};
+use gestadapt_dataset::shard::{HISTORY, STORED, TARGET};
 
 /// One Transformer block.
 struct Block {
@@ -219,8 +219,8 @@ mod tests {
     use super::*;
     use crate::model::config::{Config, Representation};
     use crate::model::layers::tests::random;
-    use gestadapt_dataset::build::window::AUDIO_SAMPLES;
     use gestadapt_dataset::rng::Rng;
+    use gestadapt_dataset::shard::AUDIO_SAMPLES;
 
     fn denoise(model: &Denoiser, workspace: &[f64; 6], seed: u64) -> Vec<f32> {
         let f = model.config().representation.dim();

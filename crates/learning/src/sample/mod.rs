@@ -27,10 +27,10 @@ use nalgebra::{Rotation3, Vector3};
 
 use crate::model::config::Representation;
 use crate::model::data::to_representation;
-use gestadapt_dataset::build::window::{AUDIO_SAMPLES, HISTORY, TARGET};
 use gestadapt_dataset::features::{self, EncodeError, Joints, FEATURE_DIM};
 use gestadapt_dataset::metrics;
 use gestadapt_dataset::rng::Rng;
+use gestadapt_dataset::shard::{HISTORY, TARGET};
 use gestadapt_dataset::skeleton::{
     CANONICAL_LENGTH_M, JOINT_COUNT, LEFT_WRIST, PARENTS, RIGHT_WRIST,
 };
@@ -136,21 +136,6 @@ pub fn frames_for(samples: usize) -> usize {
 /// Windows needed for `frames`.
 pub fn windows_for(frames: usize) -> usize {
     frames.div_ceil(TARGET)
-}
-
-/// The 36,266 samples heard by a window whose first (history) frame is
-/// `first_frame` (negative before the track), int16, zero outside it.
-pub fn window_audio(audio_16k: &[f32], first_frame: i64) -> Vec<i16> {
-    let first = (first_frame * 16_000).div_euclid(15);
-    let slice: Vec<f32> = (0..AUDIO_SAMPLES as i64)
-        .map(|i| {
-            usize::try_from(first + i)
-                .ok()
-                .and_then(|s| audio_16k.get(s).copied())
-                .unwrap_or(0.0)
-        })
-        .collect();
-    gestadapt_dataset::audio::to_i16(&slice)
 }
 
 /// Joint positions (canonical lengths, spine3 at the origin) of one frame of
@@ -281,7 +266,10 @@ pub fn generate_with(
         let workspace = request.workspaces.get(w);
         let generated = window(Request {
             history,
-            audio: window_audio(request.audio_16k, first_frame as i64 - HISTORY as i64),
+            audio: gestadapt_dataset::shard::audio_slice(
+                request.audio_16k,
+                first_frame as i64 - HISTORY as i64,
+            ),
             workspace,
             rng: root.fork(w as u64),
         })?
@@ -355,26 +343,6 @@ mod tests {
         assert_eq!(frames_for(0), 0);
         assert_eq!(windows_for(15 * 8), 4);
         assert_eq!(windows_for(121), 5);
-    }
-
-    #[test]
-    fn window_audio_starts_four_frames_before_the_window() {
-        let audio: Vec<f32> = (0..100_000).map(|i| (i % 1000) as f32 / 2000.0).collect();
-        // Window 0 hears floor(−4·16000/15) = −4267: 4267 zeros first.
-        let first = window_audio(&audio, -4);
-        assert!(first[..4267].iter().all(|&s| s == 0));
-        assert_eq!(first[4267], 0);
-        assert_eq!(
-            first[4268],
-            gestadapt_dataset::audio::to_i16(&[audio[1]])[0]
-        );
-        // Window 1 (first frame 26) as the build cuts it.
-        let second = window_audio(&audio, 26);
-        assert_eq!(
-            second,
-            gestadapt_dataset::build::window::audio_slice(&audio, 26),
-            "a window inside the track is cut as the build cuts it"
-        );
     }
 
     #[test]

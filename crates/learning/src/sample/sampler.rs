@@ -26,8 +26,8 @@ use crate::model::data::{Batch, Normaliser};
 use crate::model::diffusion::Schedule;
 use crate::model::network::Denoiser;
 use crate::train::checkpoint::{CheckpointError, Loaded};
-use gestadapt_dataset::build::window::{AUDIO_SAMPLES, HISTORY, STORED, TARGET};
 use gestadapt_dataset::rng::Rng;
+use gestadapt_dataset::shard::{AUDIO_SAMPLES, HISTORY, STORED, TARGET};
 
 /// Which reverse process to run.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]

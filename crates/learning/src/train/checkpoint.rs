@@ -11,12 +11,12 @@ use candle_core::{DType, Device, Tensor};
 use serde::{Deserialize, Serialize};
 
 use super::optimizer::AdamW;
-use super::reader::Position;
 use crate::model::config::Config;
 use crate::model::data::Normaliser;
 use crate::model::network::Denoiser;
 use crate::model::params::{self, Params, ParamsError};
 use gestadapt_dataset::rng::Rng;
+use gestadapt_dataset::shard::reader::Position;
 
 /// The checkpoint's file name inside a run directory.
 pub const FILE: &str = "checkpoint.safetensors";

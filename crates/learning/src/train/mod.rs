@@ -16,7 +16,6 @@
 pub mod checkpoint;
 pub mod optimizer;
 pub mod probe;
-pub mod reader;
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -30,12 +29,12 @@ use crate::model::diffusion::{self, Schedule};
 use crate::model::network::{Denoiser, Inputs};
 use crate::model::params::Params;
 use checkpoint::{CheckpointError, Meta, State};
-use gestadapt_dataset::build::window::{HISTORY, STORED, TARGET};
 use gestadapt_dataset::build::BuildJson;
 use gestadapt_dataset::rng::Rng;
+use gestadapt_dataset::shard::reader::{Reader, ReaderError, Split};
+use gestadapt_dataset::shard::{HISTORY, STORED, TARGET};
 use optimizer::{learning_rate, AdamW};
 use probe::Probe;
-use reader::{Reader, ReaderError, Split};
 
 /// What to train.
 #[derive(Clone, Debug)]

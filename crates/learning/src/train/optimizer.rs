@@ -4,7 +4,7 @@
 //!
 //! Ours rather than candle-nn's `AdamW`: that one runs about a dozen
 //! separate tensor operations per parameter (~1 s per step at the paper's
-//! 34 M parameters, `research/model-metrics.md` §4.3), cannot clip, and
+//! 34 M parameters), cannot clip, and
 //! keeps its moments private, so they could not be checkpointed.
 
 use candle_core::backprop::GradStore;

@@ -15,13 +15,13 @@
 use candle_core::{DType, Tensor};
 use serde::Serialize;
 
-use super::reader::{RowId, Split, Window};
 use crate::model::config::Config;
 use crate::model::data::{to_representation, Batch, Normaliser};
 use crate::model::diffusion::Schedule;
 use crate::model::network::{Denoiser, Inputs};
-use gestadapt_dataset::build::window::TARGET;
 use gestadapt_dataset::rng::Rng;
+use gestadapt_dataset::shard::reader::{RowId, Split, Window};
+use gestadapt_dataset::shard::TARGET;
 
 /// Upper ends of the buckets, as steps of a 500-step schedule.
 const BUCKET_ENDS_OF_500: [usize; 5] = [10, 50, 150, 300, 500];
@@ -176,7 +176,9 @@ impl Probe {
 
 /// Up to [`PROBE_WINDOWS`] windows evenly spread over `split`, in file
 /// order.
-pub fn spread_windows(split: &Split) -> Result<Vec<Window>, super::reader::ReaderError> {
+pub fn spread_windows(
+    split: &Split,
+) -> Result<Vec<Window>, gestadapt_dataset::shard::reader::ReaderError> {
     let n = split.entries.len();
     let take = n.min(PROBE_WINDOWS);
     let ids: Vec<RowId> = (0..take).map(|i| split.entries[i * n / take].id).collect();

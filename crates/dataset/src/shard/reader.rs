@@ -13,11 +13,11 @@ use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
 use parquet::arrow::ProjectionMask;
 use serde::{Deserialize, Serialize};
 
-use gestadapt_dataset::build::window::{AUDIO_SAMPLES, STORED};
-use gestadapt_dataset::build::BuildJson;
-use gestadapt_dataset::features::FEATURE_DIM;
-use gestadapt_dataset::parquet_file::ParquetFileError;
-use gestadapt_dataset::rng::Rng;
+use crate::build::BuildJson;
+use crate::features::FEATURE_DIM;
+use crate::parquet_file::ParquetFileError;
+use crate::rng::Rng;
+use crate::shard::{column, AUDIO_SAMPLES, STORED};
 
 /// Why the training windows cannot be read.
 #[derive(Debug, thiserror::Error)]
@@ -88,7 +88,7 @@ pub struct Reader {
     buffer: Vec<Window>,
 }
 
-const COLUMNS: [&str; 3] = ["motion", "audio", "envelope"];
+const COLUMNS: [&str; 3] = [column::MOTION, column::AUDIO, column::ENVELOPE];
 
 impl Reader {
     /// The train shards listed in `dir/build.json`, keeping only windows of
@@ -329,7 +329,7 @@ impl Split {
         for (shard, path) in paths.iter().enumerate() {
             for (group, rows) in row_group_sizes(path)?.into_iter().enumerate() {
                 let rows: Vec<u32> = (0..rows as u32).collect();
-                let labels = ["corpus", "recording", "envelope"];
+                let labels = [column::CORPUS, column::RECORDING, column::ENVELOPE];
                 for_rows(path, group, &labels, &rows, |batch, i, row| {
                     let text = |name: &str| -> Result<String, ReaderError> {
                         batch
@@ -340,7 +340,7 @@ impl Split {
                                 invalid(path, &format!("`{name}` is not a string column"))
                             })
                     };
-                    let envelope = list_values::<Float32Array>(path, batch, "envelope", 6)?;
+                    let envelope = list_values::<Float32Array>(path, batch, column::ENVELOPE, 6)?;
                     let mut env = [0f32; 6];
                     env.copy_from_slice(&envelope.values()[6 * i..6 * i + 6]);
                     entries.push(Entry {
@@ -349,8 +349,8 @@ impl Split {
                             group: group as u32,
                             row,
                         },
-                        corpus: text("corpus")?,
-                        recording: text("recording")?,
+                        corpus: text(column::CORPUS)?,
+                        recording: text(column::RECORDING)?,
                         envelope: env,
                     });
                     Ok(())
@@ -442,7 +442,7 @@ fn read_group(
 
 fn read_corpus_column(path: &Path) -> Result<Vec<String>, ReaderError> {
     let mut out = Vec::new();
-    for batch in read_group(path, None, &["corpus"])? {
+    for batch in read_group(path, None, &[column::CORPUS])? {
         let column = batch
             .column(0)
             .as_any()
@@ -517,9 +517,9 @@ fn read_rows(
 ) -> Result<Vec<Window>, ReaderError> {
     let mut out = Vec::with_capacity(rows.len());
     for_rows(path, group, &COLUMNS, rows, |batch, i, row| {
-        let motion = list_values::<Float32Array>(path, batch, "motion", MOTION)?;
-        let audio = list_values::<Int16Array>(path, batch, "audio", AUDIO_SAMPLES)?;
-        let envelope = list_values::<Float32Array>(path, batch, "envelope", 6)?;
+        let motion = list_values::<Float32Array>(path, batch, column::MOTION, MOTION)?;
+        let audio = list_values::<Int16Array>(path, batch, column::AUDIO, AUDIO_SAMPLES)?;
+        let envelope = list_values::<Float32Array>(path, batch, column::ENVELOPE, 6)?;
         let mut env = [0f32; 6];
         env.copy_from_slice(&envelope.values()[6 * i..6 * i + 6]);
         out.push(Window {
@@ -540,8 +540,8 @@ fn read_rows(
 /// Only the motion of `rows` of a row group (the audio is never decoded).
 fn read_motion(path: &Path, group: usize, rows: &[u32]) -> Result<Vec<Vec<f32>>, ReaderError> {
     let mut out = Vec::with_capacity(rows.len());
-    for_rows(path, group, &["motion"], rows, |batch, i, _| {
-        let motion = list_values::<Float32Array>(path, batch, "motion", MOTION)?;
+    for_rows(path, group, &[column::MOTION], rows, |batch, i, _| {
+        let motion = list_values::<Float32Array>(path, batch, column::MOTION, MOTION)?;
         out.push(motion.values()[MOTION * i..MOTION * (i + 1)].to_vec());
         Ok(())
     })?;

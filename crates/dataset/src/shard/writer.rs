@@ -22,8 +22,10 @@ use parquet::file::properties::{EnabledStatistics, WriterProperties};
 use parquet::schema::types::ColumnPath;
 use tempfile::NamedTempFile;
 
-use crate::build::window::{Window, AUDIO_SAMPLES, HISTORY, STORED, TARGET};
+use crate::build::window::Window;
+
 use crate::features::FEATURE_DIM;
+use crate::shard::{column, AUDIO_SAMPLES, HISTORY, STORED, TARGET};
 
 /// Version stamped in every shard's `gestadapt.schema` key.
 pub const SCHEMA_VERSION: &str = "gestadapt.shard/1";
@@ -32,7 +34,13 @@ pub const SCHEMA_VERSION: &str = "gestadapt.shard/1";
 pub type ShardError = crate::parquet_file::ParquetFileError;
 
 /// The scalar columns readers filter on.
-const LABEL_COLUMNS: [&str; 5] = ["corpus", "recording", "speaker", "split", "start_frame"];
+const LABEL_COLUMNS: [&str; 5] = [
+    column::CORPUS,
+    column::RECORDING,
+    column::SPEAKER,
+    column::SPLIT,
+    column::START_FRAME,
+];
 
 fn list_field(name: &str, item: DataType, size: usize) -> Field {
     let item = Field::new("item", item, false);
@@ -60,16 +68,16 @@ pub fn arrow_schema() -> Schema {
     .map(|(k, v)| (k.to_string(), v))
     .collect();
     Schema::new(vec![
-        Field::new("corpus", DataType::Utf8, false),
-        Field::new("recording", DataType::Utf8, false),
-        Field::new("speaker", DataType::Utf8, false),
-        Field::new("split", DataType::Utf8, false),
-        Field::new("start_frame", DataType::Int32, false),
-        list_field("motion", DataType::Float32, STORED * FEATURE_DIM),
-        list_field("wrists", DataType::Float32, STORED * 6),
-        list_field("envelope", DataType::Float32, 6),
-        list_field("body_envelope", DataType::Float32, 6),
-        list_field("audio", DataType::Int16, AUDIO_SAMPLES),
+        Field::new(column::CORPUS, DataType::Utf8, false),
+        Field::new(column::RECORDING, DataType::Utf8, false),
+        Field::new(column::SPEAKER, DataType::Utf8, false),
+        Field::new(column::SPLIT, DataType::Utf8, false),
+        Field::new(column::START_FRAME, DataType::Int32, false),
+        list_field(column::MOTION, DataType::Float32, STORED * FEATURE_DIM),
+        list_field(column::WRISTS, DataType::Float32, STORED * 6),
+        list_field(column::ENVELOPE, DataType::Float32, 6),
+        list_field(column::BODY_ENVELOPE, DataType::Float32, 6),
+        list_field(column::AUDIO, DataType::Int16, AUDIO_SAMPLES),
     ])
     .with_metadata(metadata)
 }
