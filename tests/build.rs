@@ -7,8 +7,8 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 use gestadapt_dataset::audio::{write_wav, SampleFormat};
-use gestadapt_dataset::build::BuildJson;
 use gestadapt_dataset::features::FEATURE_DIM;
+use gestadapt_dataset::shard::manifest::BuildJson;
 use gestadapt_dataset::shard::{AUDIO_SAMPLES, STORED};
 
 use crate::common::{build_args, gestadapt, json, prepare, python_has, s};

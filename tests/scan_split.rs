@@ -636,7 +636,7 @@ fn demo_runs_every_stage_then_reuses_what_is_done() {
         .find(|l| l.starts_with("train  made"))
         .expect(&first);
     assert!(line.contains("4000 updates"), "{line}");
-    let checkpoint = gestadapt_learning::train::checkpoint::load(&out.join("train")).unwrap();
+    let checkpoint = gestadapt_learning::checkpoint::load(&out.join("train")).unwrap();
     assert_eq!(checkpoint.meta.step, 4000);
     assert_eq!(checkpoint.meta.config.model.d_model, 128);
     // And an 8-s clip is sampled in a box, with guidance and without.

@@ -297,7 +297,7 @@ fn trajectory_schema_matches_the_writer_and_the_summary() {
 
 #[test]
 fn checkpoint_schema_matches_a_real_run() {
-    use gestadapt_learning::train::checkpoint::{FILE, SCHEMA_VERSION};
+    use gestadapt_learning::checkpoint::{FILE, SCHEMA_VERSION};
     // Field names read off a real two-update run, so a new field fails
     // here until the schema lists it.
     let dir = tempfile::tempdir().unwrap();

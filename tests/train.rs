@@ -6,9 +6,10 @@
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
-use gestadapt_dataset::build::BuildJson;
 use gestadapt_dataset::rng::Rng;
+use gestadapt_dataset::shard::manifest::BuildJson;
 use gestadapt_dataset::shard::reader::Reader;
+use gestadapt_learning::checkpoint;
 use gestadapt_learning::model::config::Config;
 use gestadapt_learning::model::data::to_representation;
 use gestadapt_learning::model::data::Batch;
@@ -16,7 +17,7 @@ use gestadapt_learning::model::diffusion::Schedule;
 use gestadapt_learning::model::network::Denoiser;
 use gestadapt_learning::model::params::Params;
 use gestadapt_learning::train::optimizer::AdamW;
-use gestadapt_learning::train::{batch_loss, checkpoint, draw, measure_normaliser};
+use gestadapt_learning::train::{batch_loss, draw, measure_normaliser};
 
 use crate::common::{build_args, gestadapt, json, prepare, s};
 

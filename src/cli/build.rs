@@ -9,7 +9,8 @@ use std::time::Instant;
 
 use clap::Args;
 use gestadapt_dataset::build::config::BuildConfig;
-use gestadapt_dataset::build::{build, merge, BuildJson, BuildOptions, Finished, Outcome, Part};
+use gestadapt_dataset::build::{build, merge, BuildOptions, Finished, Outcome, Part};
+use gestadapt_dataset::shard::manifest::BuildJson;
 
 use super::{print_json, UsageError};
 

@@ -13,8 +13,9 @@ use std::time::SystemTime;
 use anyhow::Context;
 use clap::Args;
 use gestadapt_dataset::build::config::BuildConfig;
-use gestadapt_dataset::build::{BuildJson, BuildOptions};
+use gestadapt_dataset::build::BuildOptions;
 use gestadapt_dataset::scan::{ScanConfig, Status};
+use gestadapt_dataset::shard::manifest::BuildJson;
 use gestadapt_dataset::smplx::write_synthetic_model;
 use gestadapt_dataset::spec::CorpusSpec;
 use gestadapt_dataset::split::SplitConfig;
@@ -248,7 +249,7 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
     );
 
     let train_dir = out.join("train");
-    let checkpoint = train_dir.join(gestadapt_learning::train::checkpoint::FILE);
+    let checkpoint = train_dir.join(gestadapt_learning::checkpoint::FILE);
     // A run of another length (an older demo's) is redone.
     let same_length = loss_ends(&train_dir.join("loss.jsonl"))
         .is_ok_and(|(_, _, n)| n as u64 == args.train_steps);
@@ -346,7 +347,7 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
             settings: gestadapt_learning::sample::sampler::Settings {
                 method: gestadapt_learning::sample::sampler::Method::Ddim { steps: 20 },
                 ..gestadapt_learning::sample::sampler::Settings::paper(
-                    gestadapt_learning::train::checkpoint::load_meta(&train_dir)?
+                    gestadapt_learning::checkpoint::load_meta(&train_dir)?
                         .config
                         .diffusion
                         .steps,

@@ -7,8 +7,8 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use clap::{Args, ValueEnum};
+use gestadapt_learning::checkpoint;
 use gestadapt_learning::eval::{self, table, Audio, Boxes, EvalError, EvalOptions, Model, Report};
-use gestadapt_learning::train::checkpoint;
 
 use super::sample::{check_guidance, sampler_settings, SamplerKind};
 use super::{print_json, UsageError};

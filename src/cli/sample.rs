@@ -9,11 +9,11 @@ use std::time::Instant;
 use anyhow::Context;
 use clap::{ArgGroup, Args, ValueEnum};
 use gestadapt_dataset::motion_file::MotionFile;
+use gestadapt_learning::checkpoint;
 use gestadapt_learning::sample::sampler::{Method, Sampler, Settings, DEFAULT_DIVERGENCE_BOUND};
 use gestadapt_learning::sample::{
     self, LongForm, LongFormRequest, SampleError, WindowReport, Workspaces,
 };
-use gestadapt_learning::train::checkpoint;
 use serde::Serialize;
 
 use super::{print_json, UsageError};

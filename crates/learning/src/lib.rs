@@ -1,9 +1,11 @@
 //! The workspace-conditioned diffusion model and everything that learns or
 //! judges: [`model`] (the network, its configs and layers), [`train`] (training
-//! from the shards, checkpoints), [`sample`] (generation inside a wrist box),
+//! from the shards), [`checkpoint`] (the trained model, its optimiser and
+//! reader position, as one safetensors file), [`sample`] (generation inside a wrist box),
 //! [`fgd`] (the feature extractor behind the FGD metric) and [`eval`] (the
 //! paper's metrics over the test windows).
 
+pub mod checkpoint;
 pub mod eval;
 pub mod fgd;
 pub mod model;

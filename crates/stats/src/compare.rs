@@ -11,7 +11,7 @@ use serde_json::Value;
 
 use crate::tables::{self, Quantiles};
 use crate::{read, StatsError};
-use gestadapt_dataset::build::BuildJson;
+use gestadapt_dataset::shard::manifest::BuildJson;
 
 /// One difference: where, and the two values (`null` where one side has
 /// nothing).

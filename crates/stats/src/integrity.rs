@@ -10,8 +10,8 @@ use parquet::file::reader::{FileReader, SerializedFileReader};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use gestadapt_dataset::build::pack::ShardEntry;
-use gestadapt_dataset::build::recording::file_sha256;
+use gestadapt_dataset::shard::manifest::file_sha256;
+use gestadapt_dataset::shard::manifest::ShardEntry;
 
 /// Something wrong with one shard file.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

@@ -25,8 +25,8 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use coverage::{Axis, Grid};
-use gestadapt_dataset::build::window::Funnel;
-use gestadapt_dataset::build::{BuildJson, CorpusSummary};
+use gestadapt_dataset::shard::manifest::Funnel;
+use gestadapt_dataset::shard::manifest::{BuildJson, CorpusSummary};
 use gestadapt_dataset::shard::{HISTORY, STORED};
 use gestadapt_dataset::skeleton::ARM_LENGTH_M;
 use integrity::ShardProblem;

@@ -3,7 +3,8 @@
 //!
 //! [`config`] holds the thresholds; [`window`] cuts one recording;
 //! [`recording`] turns one recording into its spill file (resumable);
-//! [`shard`] is the row format; [`pack`] packs the spills into shards. This
+//! [`pack`] packs the spills into shards in the format of
+//! [`crate::shard`]. This
 //! module reads the inputs, runs the recordings on a thread pool, and writes
 //! `build.json` (only what the inputs and config determine) and `run.json`
 //! (when, where, how many threads). Spills are removed once the shards are
@@ -27,12 +28,12 @@ use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
 use crate::scan::{Row, Status};
+use crate::shard::manifest::{file_sha256, ShardEntry};
+use crate::shard::manifest::{BuildJson, CorpusSummary, InputRecording, Inputs, Skipped};
 use crate::spec::CorpusSpec;
 use crate::split::SplitRow;
 use config::BuildConfig;
-use pack::ShardEntry;
-use recording::{file_sha256, RecordingReport};
-use window::Funnel;
+use recording::RecordingReport;
 
 /// Version stamped in `build.json`.
 pub const BUILD_SCHEMA: &str = "gestadapt.build/1";
@@ -65,14 +66,6 @@ fn io_error(path: &Path) -> impl FnOnce(std::io::Error) -> BuildError + '_ {
         path: path.to_path_buf(),
         source,
     }
-}
-
-/// A recording the build could not use, and why.
-#[derive(Clone, Debug, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
-pub struct Skipped {
-    pub id: String,
-    pub corpus: String,
-    pub reason: String,
 }
 
 /// A recording's report (and whether its spill was reused), or why it was
@@ -122,58 +115,6 @@ pub struct Outcome {
     pub build: BuildJson,
     pub built: usize,
     pub reused: usize,
-}
-
-/// `build.json`: only what the inputs and config determine.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct BuildJson {
-    pub schema: String,
-    pub gestadapt_version: String,
-    pub shard_schema: String,
-    pub config: BuildConfig,
-    pub inputs: Inputs,
-    pub shards: Vec<ShardEntry>,
-    pub corpora: BTreeMap<String, CorpusSummary>,
-    pub total: CorpusSummary,
-}
-
-/// The inputs by id and checksum.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Inputs {
-    /// sha256 of the SMPL-X model of each SMPL-X corpus.
-    pub models: BTreeMap<String, String>,
-    pub recordings: Vec<InputRecording>,
-}
-
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct InputRecording {
-    pub id: String,
-    pub split: String,
-    pub motion_sha256: String,
-    pub audio_sha256: String,
-    pub windows: u64,
-}
-
-impl BuildJson {
-    /// Reads `dir/build.json`.
-    pub fn read(dir: &Path) -> Result<BuildJson, BuildError> {
-        let path = dir.join("build.json");
-        let text = std::fs::read_to_string(&path).map_err(io_error(&path))?;
-        serde_json::from_str(&text)
-            .map_err(|e| BuildError::Inputs(format!("{}: {e}", path.display())))
-    }
-}
-
-/// Per corpus (and in total): recordings, hours, windows and the funnel.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct CorpusSummary {
-    pub recordings: u64,
-    pub hours: f64,
-    pub windows: u64,
-    pub train_windows: u64,
-    pub test_windows: u64,
-    pub funnel: Funnel,
-    pub skipped: Vec<Skipped>,
 }
 
 /// `part.json`: a part build's results, for `merge`.
@@ -291,7 +232,7 @@ fn stamp(config: &BuildConfig, model: Option<&String>) -> String {
         "model": model,
     })
     .to_string();
-    recording::hex(&Sha256::digest(text.as_bytes()))
+    crate::shard::manifest::hex(&Sha256::digest(text.as_bytes()))
 }
 
 /// Removes the temporary files a killed run left under `dir`.

@@ -11,11 +11,12 @@ use std::collections::HashMap;
 use std::path::Path;
 
 use rayon::prelude::*;
-use serde::{Deserialize, Serialize};
 
 use crate::build::config::BuildConfig;
-use crate::build::recording::{file_sha256, RecordingReport};
+use crate::build::recording::RecordingReport;
 use crate::build::window::Window;
+use crate::shard::manifest::file_sha256;
+use crate::shard::manifest::ShardEntry;
 use crate::shard::writer::{batch, ParquetOut, RowLabels, ShardError};
 
 /// Windows [offset, offset + rows) of a recording (its report's
@@ -28,15 +29,6 @@ struct Spilled<'a> {
     report: &'a RecordingReport,
     rows: u64,
     labels: RowLabels,
-}
-
-/// A written shard, as `build.json` lists it.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct ShardEntry {
-    /// Relative to the build directory, `/`-separated.
-    pub path: String,
-    pub rows: u64,
-    pub sha256: String,
 }
 
 /// A run of rows of one recording.

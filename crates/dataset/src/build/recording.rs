@@ -4,7 +4,6 @@
 //! whose report matches the inputs is reused, which is what makes a killed
 //! build resumable.
 
-use std::io::Read;
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
@@ -13,10 +12,12 @@ use sha2::{Digest, Sha256};
 use crate::audio;
 use crate::build::config::BuildConfig;
 use crate::build::spill::{self, SpillWriter};
-use crate::build::window::{cut, Funnel};
+use crate::build::window::cut;
 use crate::features::Joints;
 use crate::load;
 use crate::scan::Row;
+use crate::shard::manifest::file_sha256;
+use crate::shard::manifest::Funnel;
 use crate::shard::writer::RowLabels;
 use crate::spec::layout::AudioSource;
 use crate::spec::CorpusSpec;
@@ -68,25 +69,6 @@ pub fn spill_path(dir: &Path, id: &str) -> PathBuf {
     let digest = Sha256::digest(id.as_bytes());
     let name: String = digest[..12].iter().map(|b| format!("{b:02x}")).collect();
     dir.join(format!("{name}.spill"))
-}
-
-/// sha256 of a file, hex.
-pub fn file_sha256(path: &Path) -> std::io::Result<String> {
-    let mut file = std::fs::File::open(path)?;
-    let mut hasher = Sha256::new();
-    let mut buffer = vec![0u8; 1 << 20];
-    loop {
-        let n = file.read(&mut buffer)?;
-        if n == 0 {
-            break;
-        }
-        hasher.update(&buffer[..n]);
-    }
-    Ok(hex(&hasher.finalize()))
-}
-
-pub fn hex(bytes: &[u8]) -> String {
-    bytes.iter().map(|b| format!("{b:02x}")).collect()
 }
 
 /// Builds the spill of `job` under `spill_dir`, or reuses a finished one

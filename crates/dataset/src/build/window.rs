@@ -5,65 +5,13 @@
 //! passed through the filters in order, every drop counted by reason.
 
 use nalgebra::{Rotation3, Vector3};
-use serde::{Deserialize, Serialize};
 
 use crate::build::config::BuildConfig;
 use crate::features::{self, Joints, FEATURE_DIM};
+use crate::shard::manifest::{DropReason, Funnel};
 use crate::shard::{audio_slice, HISTORY, SPAN, STORED};
 use crate::skeleton::{ARM_LENGTH_M, JOINT_COUNT, LEFT_WRIST, RIGHT_WRIST, SPINE3};
 use crate::unify::facing_yaw_rad;
-
-/// Why a candidate is dropped, in the order the filters apply.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum DropReason {
-    /// The recording ends before the extension frames.
-    NoExtension,
-    /// A frame of the candidate is missing (a gap in the source), or has a
-    /// degenerate skeleton that cannot be encoded.
-    MissingFrames,
-    /// Adding the extension moves an envelope bound by more than the threshold.
-    UnstableEnvelope,
-    /// Both wrists stay still over the target frames.
-    Stationary,
-    /// Too few voiced audio frames.
-    Silence,
-}
-
-/// How many candidates each filter dropped, and how many were kept.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-pub struct Funnel {
-    pub candidates: u64,
-    pub no_extension: u64,
-    pub missing_frames: u64,
-    pub unstable_envelope: u64,
-    pub stationary: u64,
-    pub silence: u64,
-    pub kept: u64,
-}
-
-impl Funnel {
-    fn count(&mut self, drop: DropReason) {
-        let counter = match drop {
-            DropReason::NoExtension => &mut self.no_extension,
-            DropReason::MissingFrames => &mut self.missing_frames,
-            DropReason::UnstableEnvelope => &mut self.unstable_envelope,
-            DropReason::Stationary => &mut self.stationary,
-            DropReason::Silence => &mut self.silence,
-        };
-        *counter += 1;
-    }
-
-    /// Adds another funnel's counts.
-    pub fn add(&mut self, other: &Funnel) {
-        self.candidates += other.candidates;
-        self.no_extension += other.no_extension;
-        self.missing_frames += other.missing_frames;
-        self.unstable_envelope += other.unstable_envelope;
-        self.stationary += other.stationary;
-        self.silence += other.silence;
-        self.kept += other.kept;
-    }
-}
 
 /// A kept window, as a shard row stores it.
 #[derive(Clone, Debug, PartialEq)]

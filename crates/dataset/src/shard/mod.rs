@@ -7,6 +7,7 @@
 //! sampling, FGD, evaluation and the statistics read windows only through
 //! this module, so the build and its consumers cannot drift apart.
 
+pub mod manifest;
 pub mod reader;
 pub mod writer;
 

@@ -13,10 +13,10 @@ use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
 use parquet::arrow::ProjectionMask;
 use serde::{Deserialize, Serialize};
 
-use crate::build::BuildJson;
 use crate::features::FEATURE_DIM;
 use crate::parquet_file::ParquetFileError;
 use crate::rng::Rng;
+use crate::shard::manifest::BuildJson;
 use crate::shard::{column, AUDIO_SAMPLES, STORED};
 
 /// Why the training windows cannot be read.

@@ -38,11 +38,11 @@ pub mod table;
 use std::path::PathBuf;
 use std::time::Instant;
 
+use crate::checkpoint::{self, CheckpointError, Loaded};
 use crate::fgd::{self, Extractor};
 use crate::model::data::to_representation;
 use crate::sample::sampler::{Method, Request, Sampler, Settings};
 use crate::sample::{self, Frame};
-use crate::train::checkpoint::{self, CheckpointError, Loaded};
 use gestadapt_dataset::features::FEATURE_DIM;
 use gestadapt_dataset::metrics::{self, FPS};
 use gestadapt_dataset::rng::Rng;

@@ -30,9 +30,9 @@ use crate::model::config::{ConfigError, TrainConfig};
 use crate::model::data::{Moments, Normaliser};
 use crate::model::params::{self, Params, ParamsError};
 use crate::train::optimizer::{learning_rate, AdamW};
-use gestadapt_dataset::build::BuildJson;
 use gestadapt_dataset::features::FEATURE_DIM;
 use gestadapt_dataset::rng::Rng;
+use gestadapt_dataset::shard::manifest::BuildJson;
 use gestadapt_dataset::shard::reader::{Reader, ReaderError, Split};
 
 /// The checkpoint's file name in the run directory.
@@ -388,7 +388,7 @@ impl Extractor {
             path: path.clone(),
             message,
         };
-        let sha256 = gestadapt_dataset::build::recording::file_sha256(&path).map_err(io(&path))?;
+        let sha256 = gestadapt_dataset::shard::manifest::file_sha256(&path).map_err(io(&path))?;
         let (mut tensors, metadata) = params::load(&path)?;
         let meta: Meta = params::read_meta(&metadata, META_KEY, SCHEMA_VERSION, "an FGD extractor")
             .map_err(invalid)?;

@@ -22,10 +22,10 @@
 use candle_core::{DType, Device, Tensor};
 
 use super::guidance::{self, WristDecoder};
+use crate::checkpoint::{CheckpointError, Loaded};
 use crate::model::data::{Batch, Normaliser};
 use crate::model::diffusion::Schedule;
 use crate::model::network::Denoiser;
-use crate::train::checkpoint::{CheckpointError, Loaded};
 use gestadapt_dataset::rng::Rng;
 use gestadapt_dataset::shard::{AUDIO_SAMPLES, HISTORY, STORED, TARGET};
 

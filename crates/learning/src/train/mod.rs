@@ -13,7 +13,6 @@
 //! the [`probe`]'s
 //! per-bucket figures on held-out windows).
 
-pub mod checkpoint;
 pub mod optimizer;
 pub mod probe;
 
@@ -23,14 +22,14 @@ use std::time::Instant;
 
 use candle_core::{DType, Tensor};
 
+use crate::checkpoint::{self, CheckpointError, Meta, State};
 use crate::model::config::Config;
 use crate::model::data::{to_representation, Batch, Moments, Normaliser};
 use crate::model::diffusion::{self, Schedule};
 use crate::model::network::{Denoiser, Inputs};
 use crate::model::params::Params;
-use checkpoint::{CheckpointError, Meta, State};
-use gestadapt_dataset::build::BuildJson;
 use gestadapt_dataset::rng::Rng;
+use gestadapt_dataset::shard::manifest::BuildJson;
 use gestadapt_dataset::shard::reader::{Reader, ReaderError, Split};
 use gestadapt_dataset::shard::{HISTORY, STORED, TARGET};
 use optimizer::{learning_rate, AdamW};

@@ -10,11 +10,11 @@ use std::path::{Path, PathBuf};
 use candle_core::{DType, Device, Tensor};
 use serde::{Deserialize, Serialize};
 
-use super::optimizer::AdamW;
 use crate::model::config::Config;
 use crate::model::data::Normaliser;
 use crate::model::network::Denoiser;
 use crate::model::params::{self, Params, ParamsError};
+use crate::train::optimizer::AdamW;
 use gestadapt_dataset::rng::Rng;
 use gestadapt_dataset::shard::reader::Position;
 

@@ -1,0 +1,157 @@
+//! `build.json`, the build's manifest, as the build writes it and its
+//! consumers read it: the config, the inputs by checksum, the shards with
+//! their row counts and checksums, and per corpus the recordings, hours,
+//! windows, the funnel of dropped candidates and the skipped recordings.
+
+use std::collections::BTreeMap;
+use std::io::Read;
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
+
+use crate::build::config::BuildConfig;
+use crate::build::BuildError;
+
+/// `build.json`: only what the inputs and config determine.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct BuildJson {
+    pub schema: String,
+    pub gestadapt_version: String,
+    pub shard_schema: String,
+    pub config: BuildConfig,
+    pub inputs: Inputs,
+    pub shards: Vec<ShardEntry>,
+    pub corpora: BTreeMap<String, CorpusSummary>,
+    pub total: CorpusSummary,
+}
+
+/// The inputs by id and checksum.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Inputs {
+    /// sha256 of the SMPL-X model of each SMPL-X corpus.
+    pub models: BTreeMap<String, String>,
+    pub recordings: Vec<InputRecording>,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct InputRecording {
+    pub id: String,
+    pub split: String,
+    pub motion_sha256: String,
+    pub audio_sha256: String,
+    pub windows: u64,
+}
+
+impl BuildJson {
+    /// Reads `dir/build.json`.
+    pub fn read(dir: &Path) -> Result<BuildJson, BuildError> {
+        let path = dir.join("build.json");
+        let text = std::fs::read_to_string(&path).map_err(|source| BuildError::Io {
+            path: path.clone(),
+            source,
+        })?;
+        serde_json::from_str(&text)
+            .map_err(|e| BuildError::Inputs(format!("{}: {e}", path.display())))
+    }
+}
+
+/// Per corpus (and in total): recordings, hours, windows and the funnel.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct CorpusSummary {
+    pub recordings: u64,
+    pub hours: f64,
+    pub windows: u64,
+    pub train_windows: u64,
+    pub test_windows: u64,
+    pub funnel: Funnel,
+    pub skipped: Vec<Skipped>,
+}
+
+/// A recording the build could not use, and why.
+#[derive(Clone, Debug, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
+pub struct Skipped {
+    pub id: String,
+    pub corpus: String,
+    pub reason: String,
+}
+
+/// A written shard, as `build.json` lists it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ShardEntry {
+    /// Relative to the build directory, `/`-separated.
+    pub path: String,
+    pub rows: u64,
+    pub sha256: String,
+}
+
+/// Why a candidate is dropped, in the order the filters apply.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum DropReason {
+    /// The recording ends before the extension frames.
+    NoExtension,
+    /// A frame of the candidate is missing (a gap in the source), or has a
+    /// degenerate skeleton that cannot be encoded.
+    MissingFrames,
+    /// Adding the extension moves an envelope bound by more than the threshold.
+    UnstableEnvelope,
+    /// Both wrists stay still over the target frames.
+    Stationary,
+    /// Too few voiced audio frames.
+    Silence,
+}
+
+/// How many candidates each filter dropped, and how many were kept.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Funnel {
+    pub candidates: u64,
+    pub no_extension: u64,
+    pub missing_frames: u64,
+    pub unstable_envelope: u64,
+    pub stationary: u64,
+    pub silence: u64,
+    pub kept: u64,
+}
+
+impl Funnel {
+    pub(crate) fn count(&mut self, drop: DropReason) {
+        let counter = match drop {
+            DropReason::NoExtension => &mut self.no_extension,
+            DropReason::MissingFrames => &mut self.missing_frames,
+            DropReason::UnstableEnvelope => &mut self.unstable_envelope,
+            DropReason::Stationary => &mut self.stationary,
+            DropReason::Silence => &mut self.silence,
+        };
+        *counter += 1;
+    }
+
+    /// Adds another funnel's counts.
+    pub fn add(&mut self, other: &Funnel) {
+        self.candidates += other.candidates;
+        self.no_extension += other.no_extension;
+        self.missing_frames += other.missing_frames;
+        self.unstable_envelope += other.unstable_envelope;
+        self.stationary += other.stationary;
+        self.silence += other.silence;
+        self.kept += other.kept;
+    }
+}
+
+/// sha256 of a file, hex.
+pub fn file_sha256(path: &Path) -> std::io::Result<String> {
+    let mut file = std::fs::File::open(path)?;
+    let mut hasher = Sha256::new();
+    let mut buffer = vec![0u8; 1 << 20];
+    loop {
+        let n = file.read(&mut buffer)?;
+        if n == 0 {
+            break;
+        }
+        hasher.update(&buffer[..n]);
+    }
+    Ok(hex(&hasher.finalize()))
+}
+
+pub fn hex(bytes: &[u8]) -> String {
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
+}
