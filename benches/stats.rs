@@ -13,12 +13,12 @@ use std::process::Command;
 use std::time::Instant;
 
 use gestadapt_dataset::build::assemble;
-use gestadapt_dataset::build::config::BuildConfig;
 use gestadapt_dataset::build::recording::RecordingReport;
-use gestadapt_dataset::build::window::Window;
 use gestadapt_dataset::features::FEATURE_DIM;
+use gestadapt_dataset::shard::config::BuildConfig;
 use gestadapt_dataset::shard::manifest::BuildJson;
 use gestadapt_dataset::shard::manifest::Funnel;
+use gestadapt_dataset::shard::writer::Window;
 use gestadapt_dataset::shard::{AUDIO_SAMPLES, HISTORY, STORED};
 
 const CORPORA: [&str; 6] = [

@@ -8,12 +8,12 @@ use std::path::Path;
 use std::process::Command;
 
 use gestadapt_dataset::build::assemble;
-use gestadapt_dataset::build::config::BuildConfig;
 use gestadapt_dataset::build::recording::RecordingReport;
-use gestadapt_dataset::build::window::Window;
 use gestadapt_dataset::features::FEATURE_DIM;
+use gestadapt_dataset::shard::config::BuildConfig;
 use gestadapt_dataset::shard::manifest::BuildJson;
 use gestadapt_dataset::shard::manifest::Funnel;
+use gestadapt_dataset::shard::writer::Window;
 use gestadapt_dataset::shard::{AUDIO_SAMPLES, STORED};
 use gestadapt_stats::compare::compare;
 use gestadapt_stats::{analyse, report, Report, StatsConfig};

@@ -8,8 +8,8 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Instant;
 
 use clap::Args;
-use gestadapt_dataset::build::config::BuildConfig;
 use gestadapt_dataset::build::{build, merge, BuildOptions, Finished, Outcome, Part};
+use gestadapt_dataset::shard::config::BuildConfig;
 use gestadapt_dataset::shard::manifest::BuildJson;
 
 use super::{print_json, UsageError};

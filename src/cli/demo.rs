@@ -12,9 +12,9 @@ use std::time::SystemTime;
 
 use anyhow::Context;
 use clap::Args;
-use gestadapt_dataset::build::config::BuildConfig;
 use gestadapt_dataset::build::BuildOptions;
 use gestadapt_dataset::scan::{ScanConfig, Status};
+use gestadapt_dataset::shard::config::BuildConfig;
 use gestadapt_dataset::shard::manifest::BuildJson;
 use gestadapt_dataset::smplx::write_synthetic_model;
 use gestadapt_dataset::spec::CorpusSpec;

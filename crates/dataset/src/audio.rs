@@ -565,13 +565,9 @@ fn guid_string(b: &[u8]) -> String {
         u32::from_le_bytes([b[0], b[1], b[2], b[3]]),
         u16::from_le_bytes([b[4], b[5]]),
         u16::from_le_bytes([b[6], b[7]]),
-        hex(&b[8..10]),
-        hex(&b[10..16]),
+        crate::checksum::hex(&b[8..10]),
+        crate::checksum::hex(&b[10..16]),
     )
-}
-
-fn hex(bytes: &[u8]) -> String {
-    bytes.iter().map(|b| format!("{b:02x}")).collect()
 }
 
 /// Decodes whole frames of `bytes` and appends each frame's channel mean.

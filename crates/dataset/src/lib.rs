@@ -8,13 +8,16 @@
 //! the 123-D representation, which [`motion_file`] stores, [`check`] measures
 //! and [`unified_bvh`] writes as BVH. [`inspect`], [`scan`] and [`split`] list
 //! and split the releases; [`build`] cuts windows into shards, with the speech
-//! of each window from [`audio`]. [`metrics`] and [`workspace`] hold the
+//! of each window from [`audio`]. [`shard`] is the contract the shards'
+//! consumers read them by (window shape, schema, `build.json`, the reader);
+//! [`checksum`] the sha256 sums that tie a build to its inputs. [`metrics`] and [`workspace`] hold the
 //! motion figures and the wrist boxes every stage shares; [`rng`] the seeded
 //! random stream; [`table`] and [`parquet_file`] the CSV and Parquet helpers.
 
 pub mod audio;
 pub mod build;
 pub mod check;
+pub mod checksum;
 pub mod features;
 pub mod inspect;
 pub mod load;

@@ -10,7 +10,7 @@ use parquet::file::reader::{FileReader, SerializedFileReader};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use gestadapt_dataset::shard::manifest::file_sha256;
+use gestadapt_dataset::checksum::file_sha256;
 use gestadapt_dataset::shard::manifest::ShardEntry;
 
 /// Something wrong with one shard file.

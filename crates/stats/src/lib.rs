@@ -46,6 +46,8 @@ pub enum StatsError {
     },
     #[error(transparent)]
     Build(#[from] gestadapt_dataset::build::BuildError),
+    #[error(transparent)]
+    Manifest(#[from] gestadapt_dataset::shard::manifest::ManifestError),
     #[error("polars, {what}: {source}")]
     Polars {
         what: String,

@@ -1,7 +1,8 @@
 //! The dataset build (`gestadapt build`, `gestadapt merge`): scanned and
 //! split recordings → windows → Parquet shards, with `build.json`.
 //!
-//! [`config`] holds the thresholds; [`window`] cuts one recording;
+//! [`window`] cuts one recording (under the thresholds of
+//! [`crate::shard::config`]);
 //! [`recording`] turns one recording into its spill file (resumable);
 //! [`pack`] packs the spills into shards in the format of
 //! [`crate::shard`]. This
@@ -12,7 +13,6 @@
 //! against `build.json` and, when nothing changed, leaves it as it is. A part build (`--part I/N`) stops after
 //! its spills and writes `part.json`; [`merge`] packs parts as one build.
 
-pub mod config;
 pub mod pack;
 pub mod recording;
 
@@ -27,12 +27,13 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
+use crate::checksum::file_sha256;
 use crate::scan::{Row, Status};
-use crate::shard::manifest::{file_sha256, ShardEntry};
+use crate::shard::config::BuildConfig;
+use crate::shard::manifest::ShardEntry;
 use crate::shard::manifest::{BuildJson, CorpusSummary, InputRecording, Inputs, Skipped};
 use crate::spec::CorpusSpec;
 use crate::split::SplitRow;
-use config::BuildConfig;
 use recording::RecordingReport;
 
 /// Version stamped in `build.json`.
@@ -56,6 +57,8 @@ pub enum BuildError {
     },
     #[error(transparent)]
     Spec(#[from] crate::spec::SpecError),
+    #[error(transparent)]
+    Manifest(#[from] crate::shard::manifest::ManifestError),
     /// Inputs that do not fit together (a usage or configuration error).
     #[error("{0}")]
     Inputs(String),
@@ -232,7 +235,7 @@ fn stamp(config: &BuildConfig, model: Option<&String>) -> String {
         "model": model,
     })
     .to_string();
-    crate::shard::manifest::hex(&Sha256::digest(text.as_bytes()))
+    crate::checksum::hex(&Sha256::digest(text.as_bytes()))
 }
 
 /// Removes the temporary files a killed run left under `dir`.

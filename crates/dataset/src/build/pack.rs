@@ -12,11 +12,11 @@ use std::path::Path;
 
 use rayon::prelude::*;
 
-use crate::build::config::BuildConfig;
 use crate::build::recording::RecordingReport;
-use crate::build::window::Window;
-use crate::shard::manifest::file_sha256;
+use crate::checksum::file_sha256;
+use crate::shard::config::BuildConfig;
 use crate::shard::manifest::ShardEntry;
+use crate::shard::writer::Window;
 use crate::shard::writer::{batch, ParquetOut, RowLabels, ShardError};
 
 /// Windows [offset, offset + rows) of a recording (its report's

@@ -10,13 +10,13 @@ use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
 use crate::audio;
-use crate::build::config::BuildConfig;
 use crate::build::spill::{self, SpillWriter};
 use crate::build::window::cut;
+use crate::checksum::file_sha256;
 use crate::features::Joints;
 use crate::load;
 use crate::scan::Row;
-use crate::shard::manifest::file_sha256;
+use crate::shard::config::BuildConfig;
 use crate::shard::manifest::Funnel;
 use crate::shard::writer::RowLabels;
 use crate::spec::layout::AudioSource;

@@ -15,7 +15,7 @@ use std::path::{Path, PathBuf};
 
 use tempfile::NamedTempFile;
 
-use crate::build::window::Window;
+use crate::shard::writer::Window;
 
 use crate::features::FEATURE_DIM;
 use crate::shard::{AUDIO_SAMPLES, STORED, WINDOW_BYTES};

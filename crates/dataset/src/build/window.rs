@@ -6,30 +6,13 @@
 
 use nalgebra::{Rotation3, Vector3};
 
-use crate::build::config::BuildConfig;
 use crate::features::{self, Joints, FEATURE_DIM};
+use crate::shard::config::BuildConfig;
 use crate::shard::manifest::{DropReason, Funnel};
+use crate::shard::writer::Window;
 use crate::shard::{audio_slice, HISTORY, SPAN, STORED};
 use crate::skeleton::{ARM_LENGTH_M, JOINT_COUNT, LEFT_WRIST, RIGHT_WRIST, SPINE3};
 use crate::unify::facing_yaw_rad;
-
-/// A kept window, as a shard row stores it.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Window {
-    /// 15 Hz index of the first history frame in the whole recording.
-    pub start_frame: u32,
-    /// 34 × 123 features, frame-major.
-    pub motion: Vec<f32>,
-    /// 34 × (left xyz, right xyz), canonical decoding, metres.
-    pub wrists: Vec<f32>,
-    /// Both wrists' box over the target frames: (lx, ux, ly, uy, lz, uz) in
-    /// arm lengths.
-    pub envelope: [f32; 6],
-    /// The same for every joint of the upper body but spine3 (the origin).
-    pub body_envelope: [f32; 6],
-    /// 16 kHz int16, [floor(start_frame·16000/15), +36266), zero-padded.
-    pub audio: Vec<i16>,
-}
 
 /// An axis-aligned box as (lx, ux, ly, uy, lz, uz).
 type Bounds = [f64; 6];

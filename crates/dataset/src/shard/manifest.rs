@@ -4,14 +4,11 @@
 //! windows, the funnel of dropped candidates and the skipped recordings.
 
 use std::collections::BTreeMap;
-use std::io::Read;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
-use sha2::{Digest, Sha256};
 
-use crate::build::config::BuildConfig;
-use crate::build::BuildError;
+use crate::shard::config::BuildConfig;
 
 /// `build.json`: only what the inputs and config determine.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -43,16 +40,31 @@ pub struct InputRecording {
     pub windows: u64,
 }
 
+/// A `build.json` that cannot be read.
+#[derive(Debug, thiserror::Error)]
+pub enum ManifestError {
+    #[error("{}: {source}", path.display())]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{}: {message}", path.display())]
+    Invalid { path: PathBuf, message: String },
+}
+
 impl BuildJson {
     /// Reads `dir/build.json`.
-    pub fn read(dir: &Path) -> Result<BuildJson, BuildError> {
+    pub fn read(dir: &Path) -> Result<BuildJson, ManifestError> {
         let path = dir.join("build.json");
-        let text = std::fs::read_to_string(&path).map_err(|source| BuildError::Io {
-            path: path.clone(),
-            source,
-        })?;
-        serde_json::from_str(&text)
-            .map_err(|e| BuildError::Inputs(format!("{}: {e}", path.display())))
+        let text = match std::fs::read_to_string(&path) {
+            Ok(text) => text,
+            Err(source) => return Err(ManifestError::Io { path, source }),
+        };
+        serde_json::from_str(&text).map_err(|e| ManifestError::Invalid {
+            path,
+            message: e.to_string(),
+        })
     }
 }
 
@@ -135,23 +147,4 @@ impl Funnel {
         self.silence += other.silence;
         self.kept += other.kept;
     }
-}
-
-/// sha256 of a file, hex.
-pub fn file_sha256(path: &Path) -> std::io::Result<String> {
-    let mut file = std::fs::File::open(path)?;
-    let mut hasher = Sha256::new();
-    let mut buffer = vec![0u8; 1 << 20];
-    loop {
-        let n = file.read(&mut buffer)?;
-        if n == 0 {
-            break;
-        }
-        hasher.update(&buffer[..n]);
-    }
-    Ok(hex(&hasher.finalize()))
-}
-
-pub fn hex(bytes: &[u8]) -> String {
-    bytes.iter().map(|b| format!("{b:02x}")).collect()
 }

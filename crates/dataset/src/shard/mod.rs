@@ -1,17 +1,22 @@
 //! The data contract between the build and every consumer of the shards:
-//! the window's shape, the speech a window hears, the shard schema with its
-//! one writer ([`writer`]) and its one streaming reader ([`reader`]).
+//! the window's shape, the speech a window hears, the column names, the
+//! thresholds windows are cut under ([`config`]), `build.json` ([`manifest`]),
+//! and the shard schema with its one writer ([`writer`]) and its one
+//! streaming reader ([`reader`]). Nothing here depends on how the build
+//! works: `build` produces into this module, and every consumer reads
+//! through it.
 //!
 //! A window is `HISTORY` observed frames and `TARGET` generated ones at
 //! 15 Hz (`STORED` in all), with the 16 kHz audio of those frames. Training,
 //! sampling, FGD, evaluation and the statistics read windows only through
 //! this module, so the build and its consumers cannot drift apart.
 
+pub mod config;
 pub mod manifest;
 pub mod reader;
 pub mod writer;
 
-pub use reader::{Entry, Position, Reader, ReaderError, RowId, Split, Window};
+pub use reader::{Entry, Position, Reader, ReaderError, RowId, Split};
 pub use writer::{ShardError, SCHEMA_VERSION};
 
 use crate::features::FEATURE_DIM;

@@ -22,10 +22,26 @@ use parquet::file::properties::{EnabledStatistics, WriterProperties};
 use parquet::schema::types::ColumnPath;
 use tempfile::NamedTempFile;
 
-use crate::build::window::Window;
-
 use crate::features::FEATURE_DIM;
 use crate::shard::{column, AUDIO_SAMPLES, HISTORY, STORED, TARGET};
+
+/// A kept window, as a shard row stores it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Window {
+    /// 15 Hz index of the first history frame in the whole recording.
+    pub start_frame: u32,
+    /// 34 × 123 features, frame-major.
+    pub motion: Vec<f32>,
+    /// 34 × (left xyz, right xyz), canonical decoding, metres.
+    pub wrists: Vec<f32>,
+    /// Both wrists' box over the target frames: (lx, ux, ly, uy, lz, uz) in
+    /// arm lengths.
+    pub envelope: [f32; 6],
+    /// The same for every joint of the upper body but spine3 (the origin).
+    pub body_envelope: [f32; 6],
+    /// 16 kHz int16, [floor(start_frame·16000/15), +36266), zero-padded.
+    pub audio: Vec<i16>,
+}
 
 /// Version stamped in every shard's `gestadapt.schema` key.
 pub const SCHEMA_VERSION: &str = "gestadapt.shard/1";

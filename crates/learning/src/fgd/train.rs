@@ -388,7 +388,7 @@ impl Extractor {
             path: path.clone(),
             message,
         };
-        let sha256 = gestadapt_dataset::shard::manifest::file_sha256(&path).map_err(io(&path))?;
+        let sha256 = gestadapt_dataset::checksum::file_sha256(&path).map_err(io(&path))?;
         let (mut tensors, metadata) = params::load(&path)?;
         let meta: Meta = params::read_meta(&metadata, META_KEY, SCHEMA_VERSION, "an FGD extractor")
             .map_err(invalid)?;

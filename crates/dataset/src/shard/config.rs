@@ -120,7 +120,7 @@ impl BuildConfig {
     pub fn sha256(&self) -> String {
         use sha2::Digest;
         let json = serde_json::to_string(self).expect("a config serialises");
-        crate::shard::manifest::hex(&sha2::Sha256::digest(json.as_bytes()))
+        crate::checksum::hex(&sha2::Sha256::digest(json.as_bytes()))
     }
 
     /// Windows per shard: the target size over one window's bytes.
