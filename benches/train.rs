@@ -18,7 +18,7 @@ use gestadapt_learning::model::config::Config;
 use gestadapt_learning::model::diffusion;
 use gestadapt_learning::model::network::{Denoiser, Inputs};
 use gestadapt_learning::model::params::Params;
-use gestadapt_learning::train::optimizer::AdamW;
+use gestadapt_learning::optimizer::AdamW;
 
 const BATCH: usize = 16;
 

@@ -16,7 +16,7 @@ use gestadapt_learning::model::data::Batch;
 use gestadapt_learning::model::diffusion::Schedule;
 use gestadapt_learning::model::network::Denoiser;
 use gestadapt_learning::model::params::Params;
-use gestadapt_learning::train::optimizer::AdamW;
+use gestadapt_learning::optimizer::AdamW;
 use gestadapt_learning::train::{batch_loss, draw, measure_normaliser};
 
 use crate::common::{build_args, gestadapt, json, prepare, s};
@@ -154,7 +154,7 @@ fn the_tiny_model_overfits_a_handful_of_windows() {
         )
         .unwrap();
         let grads = loss.backward().unwrap();
-        let lr = gestadapt_learning::train::optimizer::learning_rate(&config.train, step);
+        let lr = gestadapt_learning::optimizer::learning_rate(&config.train, step);
         adam.update(params.vars(), &grads, lr).unwrap();
     }
     let after = measure(&model);

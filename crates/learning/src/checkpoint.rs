@@ -14,7 +14,7 @@ use crate::model::config::Config;
 use crate::model::data::Normaliser;
 use crate::model::network::Denoiser;
 use crate::model::params::{self, Params, ParamsError};
-use crate::train::optimizer::AdamW;
+use crate::optimizer::AdamW;
 use gestadapt_dataset::rng::Rng;
 use gestadapt_dataset::shard::reader::Position;
 

@@ -29,7 +29,7 @@ use super::network::{loss, Autoencoder, AutoencoderConfig, Norm, Stat, FRAMES};
 use crate::model::config::{ConfigError, TrainConfig};
 use crate::model::data::{Moments, Normaliser};
 use crate::model::params::{self, Params, ParamsError};
-use crate::train::optimizer::{learning_rate, AdamW};
+use crate::optimizer::{learning_rate, AdamW};
 use gestadapt_dataset::features::FEATURE_DIM;
 use gestadapt_dataset::rng::Rng;
 use gestadapt_dataset::shard::manifest::BuildJson;

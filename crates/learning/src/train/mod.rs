@@ -13,7 +13,6 @@
 //! the [`probe`]'s
 //! per-bucket figures on held-out windows).
 
-pub mod optimizer;
 pub mod probe;
 
 use std::io::Write;
@@ -28,11 +27,11 @@ use crate::model::data::{to_representation, Batch, Moments, Normaliser};
 use crate::model::diffusion::{self, Schedule};
 use crate::model::network::{Denoiser, Inputs};
 use crate::model::params::Params;
+use crate::optimizer::{learning_rate, AdamW};
 use gestadapt_dataset::rng::Rng;
 use gestadapt_dataset::shard::manifest::BuildJson;
 use gestadapt_dataset::shard::reader::{Reader, ReaderError, Split};
 use gestadapt_dataset::shard::{HISTORY, STORED, TARGET};
-use optimizer::{learning_rate, AdamW};
 use probe::Probe;
 
 /// What to train.
