@@ -22,7 +22,7 @@ use gestadapt_dataset::spec::CorpusSpec;
 use gestadapt_robots::profile::{Profile, RawProfile};
 use gestadapt_robots::solve::{poses, Retargeter};
 use gestadapt_robots::targets::{self, FrameTarget};
-use gestadapt_robots::workspace::WorkspaceBox;
+use gestadapt_robots::workspace::{NormalisedBox, WorkspaceBox};
 use nalgebra::Matrix3;
 
 const ROBOTS: [(&str, &str); 3] = [
@@ -68,8 +68,9 @@ fn main() {
         let profile = raw.resolve(&path, &urdf, None).expect("the robot resolves");
         let peer = peer(&root, &profile, &raw, &urdf, &frames, dir.path(), repeats);
         for boxed in [false, true] {
-            let workspace =
-                boxed.then(|| WorkspaceBox::new(envelope, &profile).expect("a valid box"));
+            let workspace = boxed.then(|| {
+                WorkspaceBox::new(NormalisedBox::new(envelope).expect("a valid box"), &profile)
+            });
             let (us, qps) = ours(&profile, &frames, workspace.as_ref(), repeats);
             let (peer_ms, peer_fps, ratio) = match &peer {
                 Some(ms) => (

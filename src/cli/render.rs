@@ -11,6 +11,7 @@ use gestadapt_dataset::features::decode;
 use gestadapt_dataset::motion_file::MotionFile;
 use gestadapt_dataset::rng::Rng;
 use gestadapt_dataset::skeleton::JOINT_COUNT;
+use gestadapt_dataset::workspace::NormalisedBox;
 use gestadapt_pictures::render::{self, Clip, Layout};
 use serde::Serialize;
 
@@ -154,9 +155,10 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
 pub fn render_motions(args: &RenderArgs) -> anyhow::Result<Summary> {
     let workspace = match &args.workspace {
         Some(text) => {
-            let b = gestadapt_dataset::workspace::parse(text).map_err(|e| usage(e.to_string()))?;
-            gestadapt_dataset::workspace::check(&b).map_err(|e| usage(e.to_string()))?;
-            Some(b)
+            let b = text
+                .parse::<NormalisedBox>()
+                .map_err(|e| usage(e.to_string()))?;
+            Some(b.bounds())
         }
         None => None,
     };

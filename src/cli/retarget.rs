@@ -68,7 +68,7 @@ pub fn run(args: RetargetArgs) -> anyhow::Result<()> {
     let workspace = args
         .workspace
         .as_deref()
-        .map(workspace::parse)
+        .map(str::parse::<workspace::NormalisedBox>)
         .transpose()
         .map_err(usage)?;
     let motion = MotionFile::read(&args.motion)?;

@@ -9,6 +9,7 @@ use std::time::Instant;
 use anyhow::Context;
 use clap::{ArgGroup, Args, ValueEnum};
 use gestadapt_dataset::motion_file::MotionFile;
+use gestadapt_dataset::workspace::NormalisedBox;
 use gestadapt_learning::checkpoint;
 use gestadapt_learning::sample::sampler::{Method, Sampler, Settings, DEFAULT_DIVERGENCE_BOUND};
 use gestadapt_learning::sample::{
@@ -195,8 +196,7 @@ pub fn check_guidance(guidance: f64) -> anyhow::Result<()> {
 fn workspaces(args: &SampleArgs) -> anyhow::Result<Workspaces> {
     match (&args.workspace, &args.workspaces) {
         (Some(text), _) => {
-            let b = gestadapt_dataset::workspace::parse(text).map_err(usage)?;
-            gestadapt_dataset::workspace::check(&b).map_err(usage)?;
+            let b = text.parse::<NormalisedBox>().map_err(usage)?;
             Ok(Workspaces::All(b))
         }
         (None, Some(path)) => Ok(Workspaces::PerWindow(
@@ -313,13 +313,13 @@ fn write_motion(
             .unwrap_or_default()
     };
     let (workspace, window_workspaces) = match workspaces {
-        Workspaces::All(b) => (Some(b.map(|v| v as f32)), None),
+        Workspaces::All(b) => (Some(b.bounds().map(|v| v as f32)), None),
         Workspaces::PerWindow(boxes) => (
             None,
             Some(
                 boxes[..long.windows.len()]
                     .iter()
-                    .map(|b| b.map(|v| v as f32))
+                    .map(|b| b.bounds().map(|v| v as f32))
                     .collect(),
             ),
         ),

@@ -22,7 +22,8 @@ pub fn box_distance(point: [f64; 3], lower: [f64; 3], upper: [f64; 3]) -> f64 {
         .sqrt()
 }
 
-/// A normalised box's (lower, upper) corners in metres.
+/// A normalised box's (lower, upper) corners in metres; the bounds are taken
+/// as they are (a window's envelope is a box by construction).
 pub fn box_corners_m(workspace: &[f64; 6]) -> ([f64; 3], [f64; 3]) {
     let corner = |offset: usize| std::array::from_fn(|a| workspace[2 * a + offset] * ARM_LENGTH_M);
     (corner(0), corner(1))

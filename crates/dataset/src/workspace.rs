@@ -1,10 +1,12 @@
 //! The workspace box as users give it: six bounds (lx, ux, ly, uy, lz, uz)
 //! of a normalised, torso-centred box in units of the 0.69 m arm (canonical
 //! axes: x left, y up, z forward, spine3 at the origin). This module parses
-//! and checks boxes from the command line and from per-window box files;
-//! `retarget` registers them on a robot, `sample` generates inside them.
+//! and checks boxes from the command line and from per-window box files
+//! into [`NormalisedBox`], once; `retarget` registers them on a robot,
+//! `sample` generates inside them.
 
 use std::path::{Path, PathBuf};
+use std::str::FromStr;
 
 /// Why a box cannot be used.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -24,8 +26,43 @@ pub enum WorkspaceError {
 
 const NAMES: [&str; 6] = ["lx", "ux", "ly", "uy", "lz", "uz"];
 
-/// Parses `lx,ux,ly,uy,lz,uz`.
-pub fn parse(text: &str) -> Result<[f64; 6], WorkspaceError> {
+/// A checked normalised box: six finite bounds (lx, ux, ly, uy, lz, uz) in
+/// arm lengths, each lower bound at most its upper bound (a flat box is a
+/// plane the wrists keep to). Made by [`NormalisedBox::new`] or parsed from
+/// `lx,ux,ly,uy,lz,uz`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct NormalisedBox([f64; 6]);
+
+impl NormalisedBox {
+    /// Checks `bounds`: every one finite, each lower ≤ its upper.
+    pub fn new(bounds: [f64; 6]) -> Result<NormalisedBox, WorkspaceError> {
+        check(&bounds)?;
+        Ok(NormalisedBox(bounds))
+    }
+
+    /// lx, ux, ly, uy, lz, uz in arm lengths.
+    pub fn bounds(&self) -> [f64; 6] {
+        self.0
+    }
+
+    /// The (lower, upper) corners in metres on the human skeleton (× the
+    /// 0.69 m arm), canonical axes.
+    pub fn corners_m(&self) -> ([f64; 3], [f64; 3]) {
+        crate::metrics::box_corners_m(&self.0)
+    }
+}
+
+impl FromStr for NormalisedBox {
+    type Err = WorkspaceError;
+
+    /// Parses and checks `lx,ux,ly,uy,lz,uz`.
+    fn from_str(text: &str) -> Result<NormalisedBox, WorkspaceError> {
+        NormalisedBox::new(parse(text)?)
+    }
+}
+
+/// Parses `lx,ux,ly,uy,lz,uz`, unchecked.
+fn parse(text: &str) -> Result<[f64; 6], WorkspaceError> {
     let parse_error = |message: String| WorkspaceError::Parse {
         text: text.to_string(),
         message,
@@ -48,7 +85,7 @@ pub fn parse(text: &str) -> Result<[f64; 6], WorkspaceError> {
 
 /// Checks that every bound is finite and each lower bound is at most its
 /// upper bound.
-pub fn check(normalised: &[f64; 6]) -> Result<(), WorkspaceError> {
+fn check(normalised: &[f64; 6]) -> Result<(), WorkspaceError> {
     for (name, &value) in NAMES.iter().zip(normalised) {
         if !value.is_finite() {
             return Err(WorkspaceError::NonFinite { name, value });
@@ -88,7 +125,7 @@ pub enum BoxFileError {
 
 /// Reads one checked box per line (`lx,ux,ly,uy,lz,uz`); blank lines and
 /// lines starting with `#` are skipped.
-pub fn read_boxes(path: &Path) -> Result<Vec<[f64; 6]>, BoxFileError> {
+pub fn read_boxes(path: &Path) -> Result<Vec<NormalisedBox>, BoxFileError> {
     let text = std::fs::read_to_string(path).map_err(|source| BoxFileError::Io {
         path: path.to_path_buf(),
         source,
@@ -99,7 +136,7 @@ pub fn read_boxes(path: &Path) -> Result<Vec<[f64; 6]>, BoxFileError> {
         if line.is_empty() || line.starts_with('#') {
             continue;
         }
-        let parsed = parse(line).and_then(|b| check(&b).map(|()| b));
+        let parsed = line.parse::<NormalisedBox>();
         boxes.push(parsed.map_err(|source| BoxFileError::Box {
             path: path.to_path_buf(),
             line: i + 1,
@@ -127,7 +164,11 @@ mod tests {
             "# per window\n-0.5,0.5,-1,0,0,1\n\n-0.4,0.4,-1,0,0.1,0.9\n",
         )
         .unwrap();
-        let boxes = read_boxes(&path).unwrap();
+        let boxes: Vec<[f64; 6]> = read_boxes(&path)
+            .unwrap()
+            .iter()
+            .map(|b| b.bounds())
+            .collect();
         assert_eq!(
             boxes,
             vec![

@@ -28,7 +28,7 @@ use gestadapt_dataset::motion_file::MotionFile;
 use profile::Profile;
 use solve::{Retargeter, Run};
 use targets::TargetError;
-use workspace::{WorkspaceBox, WorkspaceError};
+use workspace::{NormalisedBox, WorkspaceBox, WorkspaceError};
 
 /// Why a motion cannot be retargeted.
 #[derive(Debug, thiserror::Error)]
@@ -53,7 +53,7 @@ pub struct Options {
     /// Control rate; the motion's own frame rate when `None`.
     pub rate_hz: Option<f64>,
     /// Normalised wrist box; the motion file's box when `None` (if it has one).
-    pub workspace: Option<[f64; 6]>,
+    pub workspace: Option<NormalisedBox>,
 }
 
 /// A mean and a maximum.
@@ -172,12 +172,10 @@ pub fn retarget(
     let period_s = 1.0 / rate_hz;
     let (normalised, source) = match (options.workspace, motion.workspace) {
         (Some(b), _) => (Some(b), "--workspace"),
-        (None, Some(b)) => (Some(b.map(f64::from)), "motion file"),
+        (None, Some(b)) => (Some(NormalisedBox::new(b.map(f64::from))?), "motion file"),
         (None, None) => (None, ""),
     };
-    let workspace = normalised
-        .map(|b| WorkspaceBox::new(b, profile))
-        .transpose()?;
+    let workspace = normalised.map(|b| WorkspaceBox::new(b, profile));
     let qp_error = |(tick, source)| RetargetError::Qp {
         path: path.to_path_buf(),
         tick,

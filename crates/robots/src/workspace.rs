@@ -18,22 +18,21 @@ pub struct WorkspaceBox {
     pub upper_m: Vector3<f64>,
 }
 
-pub use gestadapt_dataset::workspace::{parse, WorkspaceError};
+pub use gestadapt_dataset::workspace::{NormalisedBox, WorkspaceError};
 
 impl WorkspaceBox {
     /// Registers a normalised box on `profile`'s robot: canonical x (left)
     /// → robot y, y (up) → z, z (forward) → x, scaled by the robot's arm
     /// length and placed at its workspace origin.
-    pub fn new(normalised: [f64; 6], profile: &Profile) -> Result<WorkspaceBox, WorkspaceError> {
-        gestadapt_dataset::workspace::check(&normalised)?;
+    pub fn new(normalised: NormalisedBox, profile: &Profile) -> WorkspaceBox {
         let metres = profile.scale * ARM_LENGTH_M;
-        let [lx, ux, ly, uy, lz, uz] = normalised;
+        let [lx, ux, ly, uy, lz, uz] = normalised.bounds();
         let origin = profile.workspace_origin_m;
-        Ok(WorkspaceBox {
-            normalised,
+        WorkspaceBox {
+            normalised: normalised.bounds(),
             lower_m: origin + Vector3::new(lz, lx, ly) * metres,
             upper_m: origin + Vector3::new(uz, ux, uy) * metres,
-        })
+        }
     }
 
     /// Distance from `point` to the box (0 inside), metres.
@@ -63,7 +62,10 @@ mod tests {
         let profile = demo();
         // The demo arm is 0.30 + 0.27 m: the unit is 0.57 m on the robot.
         assert!((profile.scale * ARM_LENGTH_M - 0.57).abs() < 1e-12);
-        let b = WorkspaceBox::new([-0.1, 0.2, -0.3, 0.4, 0.5, 0.6], &profile).unwrap();
+        let b = WorkspaceBox::new(
+            NormalisedBox::new([-0.1, 0.2, -0.3, 0.4, 0.5, 0.6]).unwrap(),
+            &profile,
+        );
         let o = profile.workspace_origin_m;
         // Canonical z (forward) → robot x, x (left) → y, y (up) → z.
         let lower = o + Vector3::new(0.5, -0.1, -0.3) * 0.57;
@@ -80,20 +82,25 @@ mod tests {
 
     #[test]
     fn bad_boxes_are_errors_naming_the_bound() {
-        let profile = demo();
-        let empty = WorkspaceBox::new([0.0, 1.0, 0.5, -0.5, 0.0, 1.0], &profile).unwrap_err();
+        let empty = NormalisedBox::new([0.0, 1.0, 0.5, -0.5, 0.0, 1.0]).unwrap_err();
         assert_eq!(empty.to_string(), "workspace is empty: ly 0.5 > uy -0.5");
-        let nan = WorkspaceBox::new([0.0, 1.0, 0.0, 1.0, f64::NAN, 1.0], &profile).unwrap_err();
+        let nan = NormalisedBox::new([0.0, 1.0, 0.0, 1.0, f64::NAN, 1.0]).unwrap_err();
         assert_eq!(nan.to_string(), "workspace bound lz is NaN (not finite)");
         assert_eq!(
-            parse(" -0.5, 0.5,0,1,0,1").unwrap(),
+            " -0.5, 0.5,0,1,0,1"
+                .parse::<NormalisedBox>()
+                .unwrap()
+                .bounds(),
             [-0.5, 0.5, 0.0, 1.0, 0.0, 1.0]
         );
         assert_eq!(
-            parse("0,1,x,1,0,1").unwrap_err().to_string(),
+            "0,1,x,1,0,1"
+                .parse::<NormalisedBox>()
+                .unwrap_err()
+                .to_string(),
             "workspace `0,1,x,1,0,1`: `x` is not a number"
         );
         // A flat box is allowed (a plane the wrists must keep to).
-        assert!(WorkspaceBox::new([0.0, 0.0, 0.0, 1.0, 0.0, 1.0], &profile).is_ok());
+        assert!(NormalisedBox::new([0.0, 0.0, 0.0, 1.0, 0.0, 1.0]).is_ok());
     }
 }

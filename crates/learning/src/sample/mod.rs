@@ -34,6 +34,7 @@ use gestadapt_dataset::shard::{HISTORY, TARGET};
 use gestadapt_dataset::skeleton::{
     CANONICAL_LENGTH_M, JOINT_COUNT, LEFT_WRIST, PARENTS, RIGHT_WRIST,
 };
+use gestadapt_dataset::workspace::NormalisedBox;
 use sampler::{Divergence, Generated, Request, Sampler, Settings};
 
 /// One frame of the 123-D features.
@@ -43,16 +44,16 @@ pub type Frame = [f32; FEATURE_DIM];
 #[derive(Clone, Debug, PartialEq)]
 pub enum Workspaces {
     /// One box for every window.
-    All([f64; 6]),
+    All(NormalisedBox),
     /// A box per window, in order.
-    PerWindow(Vec<[f64; 6]>),
+    PerWindow(Vec<NormalisedBox>),
 }
 
 impl Workspaces {
     fn get(&self, window: usize) -> [f64; 6] {
         match self {
-            Workspaces::All(b) => *b,
-            Workspaces::PerWindow(boxes) => boxes[window],
+            Workspaces::All(b) => b.bounds(),
+            Workspaces::PerWindow(boxes) => boxes[window].bounds(),
         }
     }
 }
@@ -391,7 +392,8 @@ mod tests {
     fn long_form_continues_each_window_from_the_last_frames() {
         let history: Vec<Frame> = (0..6).map(|t| posed(0.9, 0.1 * t as f64)).collect();
         let audio = vec![0.1f32; 16_000 * 5 + 123]; // 5.01 s: 76 frames
-        let workspaces = Workspaces::All([-2.0, 2.0, -2.0, 2.0, -2.0, 2.0]);
+        let workspaces =
+            Workspaces::All(NormalisedBox::new([-2.0, 2.0, -2.0, 2.0, -2.0, 2.0]).unwrap());
         let request = LongFormRequest {
             audio_16k: &audio,
             history: Some(&history),
@@ -443,7 +445,10 @@ mod tests {
     #[test]
     fn per_window_boxes_must_cover_every_window() {
         let audio = vec![0.0f32; 16_000 * 3]; // 45 frames: 2 windows
-        let workspaces = Workspaces::PerWindow(vec![[-1.0, 1.0, -1.0, 1.0, -1.0, 1.0]]);
+        let workspaces = Workspaces::PerWindow(vec![NormalisedBox::new([
+            -1.0, 1.0, -1.0, 1.0, -1.0, 1.0,
+        ])
+        .unwrap()]);
         let request = LongFormRequest {
             audio_16k: &audio,
             history: None,
