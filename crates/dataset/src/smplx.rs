@@ -22,10 +22,7 @@
 //! `global_orient` is near 180° about X.
 
 use std::borrow::Cow;
-use std::collections::HashMap;
 use std::path::{Path, PathBuf};
-use std::sync::{Arc, Mutex, OnceLock};
-use std::time::SystemTime;
 
 use nalgebra::{Matrix3, Vector3};
 
@@ -387,39 +384,6 @@ impl SmplxModel {
         let mut reader = NpzReader::open(path)?;
         let path = reader.path().to_path_buf();
         SmplxModel::build(&path, |key| Ok(reader.read(key)?))
-    }
-
-    /// [`SmplxModel::load`], kept for the life of the process: a build
-    /// loads each corpus's model once, not once per recording (inflating
-    /// the model was 4 % of a build). A file whose size or modification time
-    /// changed is loaded again.
-    pub fn load_shared(path: &Path) -> Result<Arc<SmplxModel>, SmplxError> {
-        type Cache = Mutex<HashMap<PathBuf, (u64, Option<SystemTime>, Arc<SmplxModel>)>>;
-        static CACHE: OnceLock<Cache> = OnceLock::new();
-        let stamp = std::fs::metadata(path)
-            .map(|m| (m.len(), m.modified().ok()))
-            .ok();
-        let cache = CACHE.get_or_init(Default::default);
-        if let Some((len, modified)) = stamp {
-            let cached = cache
-                .lock()
-                .expect("the model cache lock")
-                .get(path)
-                .cloned();
-            if let Some((l, m, model)) = cached {
-                if (l, m) == (len, modified) {
-                    return Ok(model);
-                }
-            }
-        }
-        let model = Arc::new(SmplxModel::load(path)?);
-        if let Some((len, modified)) = stamp {
-            cache
-                .lock()
-                .expect("the model cache lock")
-                .insert(path.to_path_buf(), (len, modified, model.clone()));
-        }
-        Ok(model)
     }
 
     /// Builds a model from arrays already in memory (e.g. [`synthetic_model`]);

@@ -417,7 +417,7 @@ pub(super) fn load(path: &Path, spec: &CorpusSpec, fps: Option<f64>) -> Result<T
         .as_ref()
         .expect("spec validation gives every SMPL-X format an [smplx] section");
     let arrays = read_arrays(path, spec)?;
-    let model = SmplxModel::load_shared(&smplx.model).map_err(|source| LoadError::Model {
+    let model = smplx.body_model().map_err(|source| LoadError::Model {
         corpus: spec.name.clone(),
         source: Box::new(source),
     })?;

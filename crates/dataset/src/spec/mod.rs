@@ -10,11 +10,13 @@ pub mod layout;
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
 
 use nalgebra::Matrix3;
 use serde::Deserialize;
 
 use crate::skeleton::{JOINT_COUNT, JOINT_NAMES};
+use crate::smplx::{SmplxError, SmplxModel};
 
 /// The corpus specs shipped with the tool, by name: every
 /// `loaders/<name>.toml`, sorted (written by `build.rs`).
@@ -122,6 +124,43 @@ pub struct SmplxSpec {
     pub betas_key: String,
     pub hand_mean: crate::smplx::HandMean,
     pub hand_values: Option<usize>,
+    /// The model at `model` once [`SmplxSpec::body_model`] loaded it.
+    loaded: LoadedModel,
+}
+
+impl SmplxSpec {
+    /// The body model at `model`, loaded on first use and then shared by
+    /// this spec and its clones, so a build loads each corpus's model once,
+    /// not once per recording (inflating the model was 4 % of a build).
+    /// After `model` is changed, the next call loads the new file.
+    pub fn body_model(&self) -> Result<Arc<SmplxModel>, SmplxError> {
+        let mut slot = self.loaded.0.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some((path, model)) = slot.as_ref() {
+            if *path == self.model {
+                return Ok(model.clone());
+            }
+        }
+        let model = Arc::new(SmplxModel::load(&self.model)?);
+        *slot = Some((self.model.clone(), model.clone()));
+        Ok(model)
+    }
+}
+
+/// A loaded SMPL-X model and the path it came from. It is a cache, not part
+/// of what a spec says: any two compare equal.
+#[derive(Clone, Default)]
+struct LoadedModel(Arc<Mutex<Option<(PathBuf, Arc<SmplxModel>)>>>);
+
+impl PartialEq for LoadedModel {
+    fn eq(&self, _: &LoadedModel) -> bool {
+        true
+    }
+}
+
+impl std::fmt::Debug for LoadedModel {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("LoadedModel")
+    }
 }
 
 /// Length unit of a corpus's positions and offsets.
@@ -350,6 +389,7 @@ fn smplx_spec(raw: RawSmplx) -> Result<SmplxSpec, String> {
         } else {
             HandMean::Model
         },
+        loaded: LoadedModel::default(),
     })
 }
 
