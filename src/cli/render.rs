@@ -7,6 +7,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use clap::Args;
+use gestadapt_dataset::audio::DATASET_RATE_HZ;
 use gestadapt_dataset::features::decode;
 use gestadapt_dataset::motion_file::MotionFile;
 use gestadapt_dataset::rng::Rng;
@@ -181,9 +182,9 @@ pub fn render_motions(args: &RenderArgs) -> anyhow::Result<Summary> {
         None => None,
     };
     if let (Some(samples), Some(seconds)) = (audio.as_mut(), args.duration) {
-        samples.truncate((seconds * 16_000.0).round() as usize);
+        samples.truncate((seconds * f64::from(DATASET_RATE_HZ)).round() as usize);
     }
-    let images = render::render(&clips, audio.as_deref(), 16_000, &layout)?;
+    let images = render::render(&clips, audio.as_deref(), DATASET_RATE_HZ, &layout)?;
     let out = &args.out;
     let extension = out.extension().map(|e| e.to_string_lossy().to_lowercase());
     match extension.as_deref() {
@@ -192,7 +193,7 @@ pub fn render_motions(args: &RenderArgs) -> anyhow::Result<Summary> {
             out,
             &images,
             layout.fps,
-            audio.as_deref().map(|a| (a, 16_000)),
+            audio.as_deref().map(|a| (a, DATASET_RATE_HZ)),
         )?,
         _ => render::write_frames(out, &images)?,
     }

@@ -8,6 +8,7 @@ use std::time::Instant;
 
 use anyhow::Context;
 use clap::{ArgGroup, Args, ValueEnum};
+use gestadapt_dataset::audio::DATASET_RATE_HZ;
 use gestadapt_dataset::motion_file::MotionFile;
 use gestadapt_dataset::workspace::NormalisedBox;
 use gestadapt_learning::checkpoint;
@@ -218,7 +219,7 @@ pub fn run_sampling(args: &SampleArgs) -> anyhow::Result<Summary> {
     let mut audio = gestadapt_dataset::audio::load_16k(&args.audio)
         .with_context(|| format!("reading {}", args.audio.display()))?;
     if let Some(seconds) = args.duration {
-        let samples = (seconds * 16_000.0).round() as usize;
+        let samples = (seconds * f64::from(DATASET_RATE_HZ)).round() as usize;
         audio.samples.truncate(samples);
     }
     let history = match &args.history {
@@ -248,7 +249,7 @@ pub fn run_sampling(args: &SampleArgs) -> anyhow::Result<Summary> {
     let result = sample::generate(&sampler, representation, &request, &settings, || bar.inc(1));
     bar.finish_and_clear();
     let time_s = started.elapsed().as_secs_f64();
-    let audio_s = audio.samples.len() as f64 / 16_000.0;
+    let audio_s = audio.samples.len() as f64 / f64::from(DATASET_RATE_HZ);
     let mut summary = Summary {
         checkpoint: args.checkpoint.display().to_string(),
         audio: args.audio.display().to_string(),

@@ -27,6 +27,7 @@ use nalgebra::{Rotation3, Vector3};
 
 use crate::model::config::Representation;
 use crate::model::data::to_representation;
+use gestadapt_dataset::audio::DATASET_RATE_HZ;
 use gestadapt_dataset::features::{self, EncodeError, Joints, FEATURE_DIM};
 use gestadapt_dataset::metrics;
 use gestadapt_dataset::rng::Rng;
@@ -131,7 +132,7 @@ fn step_name(step: usize) -> String {
 
 /// 15 Hz frames for `samples` at 16 kHz: ⌈15·samples/16000⌉.
 pub fn frames_for(samples: usize) -> usize {
-    (15 * samples).div_ceil(16_000)
+    (15 * samples).div_ceil(DATASET_RATE_HZ as usize)
 }
 
 /// Windows needed for `frames`.
