@@ -184,7 +184,7 @@ pub fn run_eval(options: &EvalOptions) -> anyhow::Result<Report> {
         bar.set_position(p.done);
     })
     .map_err(|e| match e {
-        EvalError::Usage(message) => usage(message),
+        EvalError::Request(message) => usage(message),
         other => anyhow::Error::new(other),
     });
     bar.finish_and_clear();

@@ -177,7 +177,7 @@ pub fn run_training(options: &TrainOptions) -> anyhow::Result<gestadapt_learning
         Event::Checkpoint { step } => log::info!("checkpoint at update {step}"),
     };
     let outcome = train(options, &mut on).map_err(|e| match e {
-        TrainError::Usage(message) => UsageError(message).into(),
+        TrainError::Request(message) => UsageError(message).into(),
         e @ TrainError::Reader(ReaderError::Empty { .. }) => UsageError(e.to_string()).into(),
         other => anyhow::Error::new(other),
     });

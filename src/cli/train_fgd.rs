@@ -117,7 +117,7 @@ pub fn run_training(options: &TrainOptions) -> anyhow::Result<Outcome> {
         }
     };
     let outcome = train(options, &mut on).map_err(|e| match e {
-        FgdError::Usage(message) => UsageError(message).into(),
+        FgdError::Request(message) => UsageError(message).into(),
         e @ FgdError::Reader(ReaderError::Empty { .. }) => UsageError(e.to_string()).into(),
         other => anyhow::Error::new(other),
     });

@@ -114,8 +114,10 @@ pub enum EvalError {
     Distance(#[from] fgd::DistanceError),
     #[error("tensor operation failed: {0}")]
     Candle(#[from] candle_core::Error),
+    /// Options that do not fit the inputs (the CLI treats it as a usage
+    /// error).
     #[error("{0}")]
-    Usage(String),
+    Request(String),
 }
 
 /// The metrics of one run of one row.
@@ -333,14 +335,14 @@ pub struct Progress {
 /// Runs the evaluation.
 pub fn evaluate(options: &EvalOptions, on: &mut dyn FnMut(Progress)) -> Result<Report, EvalError> {
     if options.models.is_empty() || options.guidance.is_empty() || options.runs == 0 {
-        return Err(EvalError::Usage(
+        return Err(EvalError::Request(
             "eval needs at least one checkpoint, one guidance value and one run".into(),
         ));
     }
     let extractor = Extractor::load(&options.fgd)?;
     let split = Split::open(&options.shards, &options.split)?;
     if split.entries.len() < 2 {
-        return Err(EvalError::Usage(format!(
+        return Err(EvalError::Request(format!(
             "{}: the {} split has {} windows; FGD needs at least 2",
             options.shards.display(),
             options.split,
@@ -353,7 +355,7 @@ pub fn evaluate(options: &EvalOptions, on: &mut dyn FnMut(Progress)) -> Result<R
             return Ok(chosen.clone());
         }
         swap_partners(&split.entries, &chosen, options.seed, stream).ok_or_else(|| {
-            EvalError::Usage(format!(
+            EvalError::Request(format!(
                 "--{what} swap needs windows of at least two recordings in the {} split",
                 options.split
             ))
@@ -400,7 +402,7 @@ pub fn evaluate(options: &EvalOptions, on: &mut dyn FnMut(Progress)) -> Result<R
         let loaded = checkpoint::load(&model.checkpoint)?;
         let k = loaded.meta.config.diffusion.steps;
         if *schedule_steps.get_or_insert(k) != k {
-            return Err(EvalError::Usage(format!(
+            return Err(EvalError::Request(format!(
                 "{}: a {k}-step diffusion schedule; the checkpoints of one evaluation must share theirs",
                 model.checkpoint.display()
             )));

@@ -123,9 +123,10 @@ pub enum FgdError {
         path: PathBuf,
         source: std::io::Error,
     },
-    /// A usage error (exit code 2).
+    /// Options that do not fit the inputs or the run (the CLI treats it as a
+    /// usage error).
     #[error("{0}")]
-    Usage(String),
+    Request(String),
     #[error("the loss became {loss} at update {step}; lower train.lr (no checkpoint was written for it)")]
     Diverged { step: u64, loss: f64 },
 }
@@ -221,10 +222,10 @@ pub fn train(options: &TrainOptions, on: &mut dyn FnMut(Event)) -> Result<Outcom
     let config = &options.config;
     config
         .validate()
-        .map_err(|e| FgdError::Usage(e.to_string()))?;
+        .map_err(|e| FgdError::Request(e.to_string()))?;
     let t = &config.train;
     if options.out.join(FILE).exists() {
-        return Err(FgdError::Usage(format!(
+        return Err(FgdError::Request(format!(
             "{} holds an FGD extractor already; choose another --out (extractors are never overwritten: FGD values are comparable only under one)",
             options.out.display()
         )));

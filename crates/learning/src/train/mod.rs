@@ -75,9 +75,10 @@ pub enum TrainError {
         path: PathBuf,
         source: std::io::Error,
     },
-    /// A usage error (exit code 2).
+    /// Options that do not fit the inputs or the run (the CLI treats it as a
+    /// usage error).
     #[error("{0}")]
-    Usage(String),
+    Request(String),
     #[error("the loss became {loss} at update {step}; lower train.lr or raise train.clip_norm (no checkpoint was written for it)")]
     Diverged { step: u64, loss: f64 },
 }
@@ -203,7 +204,7 @@ fn resume(options: &TrainOptions, sums: Vec<String>) -> Result<Run, TrainError> 
     let loaded = checkpoint::load(&options.out)?;
     let mut meta = loaded.meta.clone();
     if !options.corpora.is_empty() && options.corpora != meta.corpora {
-        return Err(TrainError::Usage(format!(
+        return Err(TrainError::Request(format!(
             "--corpus {} differs from the checkpoint's run ({})",
             options.corpora.join(" "),
             if meta.corpora.is_empty() {
@@ -214,14 +215,14 @@ fn resume(options: &TrainOptions, sums: Vec<String>) -> Result<Run, TrainError> 
         )));
     }
     if options.windows.is_some() && options.windows != meta.windows {
-        return Err(TrainError::Usage(format!(
+        return Err(TrainError::Request(format!(
             "--windows differs from the checkpoint's run ({})",
             meta.windows
                 .map_or("all windows".to_string(), |n| format!("{n} windows"))
         )));
     }
     if meta.shards != sums {
-        return Err(TrainError::Usage(format!(
+        return Err(TrainError::Request(format!(
             "{}: the train shards differ from those the checkpoint in {} was trained on",
             options.shards.display(),
             options.out.display()
@@ -231,7 +232,7 @@ fn resume(options: &TrainOptions, sums: Vec<String>) -> Result<Run, TrainError> 
         let mut given = given.clone();
         given.train.steps = meta.config.train.steps;
         if given != meta.config {
-            return Err(TrainError::Usage(format!(
+            return Err(TrainError::Request(format!(
                     "the configuration given differs from the one the run in {} was started with; drop it (--resume keeps the checkpoint's, only --steps may change) or choose another --out",
                     options.out.display()
                 )));
@@ -273,7 +274,7 @@ fn write_config(dir: &Path, config: &Config) -> Result<(), TrainError> {
 /// A new run in `options.out`, which must not hold one.
 fn fresh(options: &TrainOptions, sums: Vec<String>) -> Result<Run, TrainError> {
     if options.out.join(checkpoint::FILE).exists() {
-        return Err(TrainError::Usage(format!(
+        return Err(TrainError::Request(format!(
             "{} holds a run already; pass --resume to continue it, or another --out",
             options.out.display()
         )));
@@ -281,13 +282,13 @@ fn fresh(options: &TrainOptions, sums: Vec<String>) -> Result<Run, TrainError> {
     let mut config = options
         .config
         .clone()
-        .ok_or_else(|| TrainError::Usage("a new run needs a configuration".into()))?;
+        .ok_or_else(|| TrainError::Request("a new run needs a configuration".into()))?;
     if let Some(steps) = options.steps {
         config.train.steps = steps;
     }
     config
         .validate()
-        .map_err(|e| TrainError::Usage(e.to_string()))?;
+        .map_err(|e| TrainError::Request(e.to_string()))?;
     let train = &config.train;
     let mut reader = Reader::open(
         &options.shards,
