@@ -8,8 +8,10 @@
 //!
 //! A window is `HISTORY` observed frames and `TARGET` generated ones at
 //! 15 Hz (`STORED` in all), with the 16 kHz audio of those frames. Training,
-//! sampling, FGD, evaluation and the statistics read windows only through
-//! this module, so the build and its consumers cannot drift apart.
+//! FGD and evaluation read windows through [`reader`], sampling cuts its
+//! audio with [`audio_slice`] as the build does, and the statistics read the
+//! columns [`column`] names, so the build and its consumers cannot drift
+//! apart.
 
 pub mod config;
 pub mod manifest;
@@ -63,14 +65,14 @@ pub const WINDOW_BYTES: usize =
 /// negative).
 pub fn audio_slice(audio_16k: &[f32], first_frame: i64) -> Vec<i16> {
     let first = (first_frame * crate::audio::DATASET_RATE_HZ as i64).div_euclid(15);
-    let slice: Vec<f32> = (0..AUDIO_SAMPLES as i64)
-        .map(|i| {
-            usize::try_from(first + i)
-                .ok()
-                .and_then(|s| audio_16k.get(s).copied())
-                .unwrap_or(0.0)
-        })
-        .collect();
+    let mut slice = vec![0.0f32; AUDIO_SAMPLES];
+    // Zeros before the track (a negative `first`), then the track, then zeros.
+    let skip = usize::try_from(-first).unwrap_or(0).min(AUDIO_SAMPLES);
+    let from = usize::try_from(first).unwrap_or(0);
+    if from < audio_16k.len() {
+        let n = (AUDIO_SAMPLES - skip).min(audio_16k.len() - from);
+        slice[skip..skip + n].copy_from_slice(&audio_16k[from..from + n]);
+    }
     crate::audio::to_i16(&slice)
 }
 
