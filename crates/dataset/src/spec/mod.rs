@@ -149,7 +149,10 @@ impl SmplxSpec {
 /// A loaded SMPL-X model and the path it came from. It is a cache, not part
 /// of what a spec says: any two compare equal.
 #[derive(Clone, Default)]
-struct LoadedModel(Arc<Mutex<Option<(PathBuf, Arc<SmplxModel>)>>>);
+struct LoadedModel(Arc<Mutex<Option<PathAndModel>>>);
+
+/// A model and the file it was loaded from.
+type PathAndModel = (PathBuf, Arc<SmplxModel>);
 
 impl PartialEq for LoadedModel {
     fn eq(&self, _: &LoadedModel) -> bool {
