@@ -45,8 +45,6 @@ pub enum StatsError {
         source: std::io::Error,
     },
     #[error(transparent)]
-    Build(#[from] gestadapt_dataset::build::BuildError),
-    #[error(transparent)]
     Manifest(#[from] gestadapt_dataset::shard::manifest::ManifestError),
     #[error("polars, {what}: {source}")]
     Polars {
