@@ -5,7 +5,10 @@
 use std::path::Path;
 
 fn main() {
-    let loaders = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../loaders");
+    // Read at run time: a build script compiled for one checkout may be run
+    // for another that shares its target directory.
+    let manifest = std::env::var("CARGO_MANIFEST_DIR").expect("cargo sets CARGO_MANIFEST_DIR");
+    let loaders = Path::new(&manifest).join("../../loaders");
     println!("cargo:rerun-if-changed={}", loaders.display());
     let mut specs: Vec<(String, String)> = std::fs::read_dir(&loaders)
         .unwrap_or_else(|e| panic!("{}: {e}", loaders.display()))

@@ -415,6 +415,32 @@ mod tests {
     use super::*;
 
     #[test]
+    fn every_loaders_file_is_a_builtin_corpus_with_its_title() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../loaders");
+        let mut files: Vec<String> = std::fs::read_dir(&dir)
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+            .map(|p| p.file_stem().unwrap().to_string_lossy().into_owned())
+            .collect();
+        files.sort();
+        assert_eq!(builtin_names().collect::<Vec<_>>(), files);
+        let titles: Vec<String> = builtin_names()
+            .map(|n| CorpusSpec::find(n).unwrap().title)
+            .collect();
+        assert_eq!(
+            titles,
+            ["BEAT", "BEAT2", "SHOW", "Streamer", "TED", "Trinity", "ZEGGS"]
+        );
+        // A spec without a title is named by its name.
+        let text = include_str!("../../../../loaders/zeggs.toml").replace("title = \"ZEGGS\"", "");
+        assert_eq!(
+            CorpusSpec::from_toml(&text, "untitled").unwrap().title,
+            "zeggs"
+        );
+    }
+
+    #[test]
     fn builtin_specs_are_valid() {
         for name in builtin_names() {
             let spec = CorpusSpec::find(name).unwrap();
