@@ -4,23 +4,13 @@
 //! absent and fail when `GESTADAPT_REQUIRE_SHARED=1` (as `.ci/run` sets);
 //! the Python oracles follow the same rule.
 
-mod bad_input;
-mod build;
-mod bvh_export;
-mod cli;
 mod common;
-mod eval;
-mod format_quirks;
-mod oracle;
-mod representation;
-mod retarget;
-mod sample;
-mod samples;
-mod scan_split;
-mod schemas;
-mod smplx_corpora;
-mod stats;
 mod synthetic;
-mod ted;
-mod train;
-mod trinity;
+
+mod cli;
+mod dataset;
+mod formats;
+mod learning;
+mod oracles;
+mod robots;
+mod stats;

@@ -207,7 +207,7 @@ fn tiny_trained_on_eight_windows_generates_them_back_smoothly() {
             "--checkpoint",
             s(&run),
             "--fgd",
-            s(crate::eval::extractor()),
+            s(crate::learning::eval::extractor()),
             "--shards",
             s(fixture()),
             "--split",

@@ -302,7 +302,7 @@ fn checkpoint_schema_matches_a_real_run() {
     // here until the schema lists it.
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("run");
-    let build = crate::train::fixture();
+    let build = crate::learning::train::fixture();
     let o = crate::common::gestadapt(&[
         "-q",
         "train",

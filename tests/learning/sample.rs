@@ -14,8 +14,8 @@ use std::sync::OnceLock;
 use gestadapt_dataset::features::decode;
 use gestadapt_dataset::motion_file::MotionFile;
 
-use crate::bvh_export::worst_error_m;
 use crate::common::{gestadapt, json, oracle_positions, python_has, s, shared};
+use crate::dataset::bvh_export::worst_error_m;
 
 const SPEECH: &str = "samples/beat/2_scott_0_1_1.wav";
 const BOX: &str = "-0.3,0.3,-0.6,0.0,0.2,0.6";
@@ -26,7 +26,7 @@ pub fn model() -> &'static Path {
     MODEL.get_or_init(|| {
         let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("sample-model");
         let _ = std::fs::remove_dir_all(&dir);
-        let shards = crate::train::fixture();
+        let shards = crate::learning::train::fixture();
         let o = gestadapt(&[
             "train",
             "--shards",
@@ -305,7 +305,7 @@ fn a_holistic_model_without_workspace_tokens_samples_unit_features() {
     let o = gestadapt(&[
         "train",
         "--shards",
-        s(crate::train::fixture()),
+        s(crate::learning::train::fixture()),
         "--preset",
         "tiny",
         "--steps",

@@ -142,7 +142,7 @@ fn train_fgd_args(out: &Path) -> Vec<&str> {
     vec![
         "train-fgd",
         "--shards",
-        s(crate::train::fixture()),
+        s(crate::learning::train::fixture()),
         "--steps",
         "60",
         "--batch",
@@ -197,7 +197,8 @@ fn train_fgd_is_deterministic_and_never_overwrites_an_extractor() {
     // motion set against the same motion frozen in its first frame is not.
     let extractor = Extractor::load(dir).unwrap();
     let split =
-        gestadapt_dataset::shard::reader::Split::open(crate::train::fixture(), "test").unwrap();
+        gestadapt_dataset::shard::reader::Split::open(crate::learning::train::fixture(), "test")
+            .unwrap();
     let ids: Vec<_> = split.entries.iter().map(|e| e.id).collect();
     let windows = split.read(&ids).unwrap();
     let motion: Vec<&[f32]> = windows.iter().map(|w| w.motion.as_slice()).collect();
@@ -216,11 +217,11 @@ fn eval(extra: &[&str]) -> std::process::Output {
     let mut args = vec![
         "eval",
         "--checkpoint",
-        s(crate::sample::model()),
+        s(crate::learning::sample::model()),
         "--fgd",
         s(extractor()),
         "--shards",
-        s(crate::train::fixture()),
+        s(crate::learning::train::fixture()),
         "--sampler",
         "ddim",
         "--steps",
@@ -385,7 +386,8 @@ fn eval_marks_diverged_rows_and_refuses_bad_input() {
 /// A motion file of one test window of the fixture's build.
 fn window_motion(index: usize, path: &Path) {
     let split =
-        gestadapt_dataset::shard::reader::Split::open(crate::train::fixture(), "test").unwrap();
+        gestadapt_dataset::shard::reader::Split::open(crate::learning::train::fixture(), "test")
+            .unwrap();
     let window = &split.read(&[split.entries[index].id]).unwrap()[0];
     let motion = gestadapt_dataset::motion_file::MotionFile {
         fps: 15.0,

@@ -150,7 +150,7 @@ fn beat2_npz_pose_in_smplx_order_gives_the_known_answer() {
 #[test]
 fn talkshow_order_puts_the_same_pose_at_other_offsets() {
     let dir = tempfile::tempdir().unwrap();
-    let text = include_str!("../loaders/beat2.toml")
+    let text = include_str!("../../loaders/beat2.toml")
         .replace("pose_layout = \"smplx\"", "pose_layout = \"talkshow\"");
     let spec = spec_with_model(&text, &model(dir.path()));
     let path = dir.path().join("talkshow.npz");

@@ -9,7 +9,7 @@ use gestadapt_dataset::load::load;
 use gestadapt_dataset::spec::CorpusSpec;
 
 use crate::common::shared;
-use crate::oracle::assert_matches_oracle;
+use crate::oracles::fk::assert_matches_oracle;
 use crate::synthetic::{human, write_bvh, write_bvh_with, Node};
 
 fn trinity_nodes(skeleton: &Path) -> Vec<Node> {

@@ -9,7 +9,7 @@ use gestadapt_dataset::spec::CorpusSpec;
 use gestadapt_dataset::unified_bvh::{bvh_joint_of, write, CM_PER_M, LINK_JOINTS};
 
 use crate::common::{oracle_positions, python_has, shared, BEAT_SAMPLE};
-use crate::samples::all_world_positions;
+use crate::dataset::samples::all_world_positions;
 
 /// The BEAT sample at 15 Hz, through the 123-D round trip (canonical bone
 /// lengths, spine3 at the origin), as the dataset stores it.

@@ -9,7 +9,7 @@
 use std::path::Path;
 
 use crate::common::{oracle_positions, python_has, shared, BEAT_SAMPLE, ZEGGS_SAMPLE};
-use crate::samples::all_world_positions;
+use crate::dataset::samples::all_world_positions;
 
 pub fn assert_matches_oracle(test: &str, path: &Path, implementation: &str, tolerance_cm: f64) {
     let modules: &[&str] = if implementation == "bvhio" {

@@ -1,0 +1,3 @@
+//! The binary: commands, exit codes, outputs other tools read.
+
+pub mod commands;

@@ -1,0 +1,11 @@
+//! The dataset: loaders on real samples, scan, split, build and the shard contract.
+
+pub mod build;
+pub mod bvh_export;
+pub mod representation;
+pub mod samples;
+pub mod scan_split;
+pub mod schemas;
+pub mod smplx_corpora;
+pub mod ted;
+pub mod trinity;

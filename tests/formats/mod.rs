@@ -1,0 +1,4 @@
+//! Formats: malformed and unusual files.
+
+pub mod bad_input;
+pub mod format_quirks;

@@ -1,0 +1,5 @@
+//! Learning: train, sample and evaluate.
+
+pub mod eval;
+pub mod sample;
+pub mod train;

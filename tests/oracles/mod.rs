@@ -1,0 +1,3 @@
+//! Independent references run beside ours: Python libraries reading or computing the same thing.
+
+pub mod fk;

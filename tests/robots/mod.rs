@@ -1,0 +1,3 @@
+//! Robots: retargeting onto the real robot models.
+
+pub mod retarget;

@@ -1,0 +1,3 @@
+//! Statistics and comparison of builds.
+
+pub mod report;
