@@ -11,12 +11,18 @@ use tempfile::NamedTempFile;
 /// one file system. Its mode is 0644, as for any output file: tempfile's
 /// own 0600 would make shards unreadable to the rest of a lab.
 pub fn temp_beside(path: &Path) -> io::Result<NamedTempFile> {
+    temp_beside_with_suffix(path, "")
+}
+
+/// [`temp_beside`] with a name ending in `suffix`, for encoders that pick
+/// the format from the extension (plotters' PNG encoder does).
+pub fn temp_beside_with_suffix(path: &Path, suffix: &str) -> io::Result<NamedTempFile> {
     let dir = match path.parent() {
         Some(dir) if !dir.as_os_str().is_empty() => dir,
         _ => Path::new("."),
     };
     let mut builder = tempfile::Builder::new();
-    builder.prefix(".gestadapt-partial-");
+    builder.prefix(".gestadapt-partial-").suffix(suffix);
     #[cfg(unix)]
     {
         use std::os::unix::fs::PermissionsExt;

@@ -15,13 +15,14 @@
 use std::error::Error;
 use std::panic::{self, AssertUnwindSafe};
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::OnceLock;
 
+use gestadapt_formats::atomic;
 use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
+use tempfile::NamedTempFile;
 
 /// Why a figure could not be written. Every variant names the target path.
 #[derive(Debug, thiserror::Error)]
@@ -375,57 +376,60 @@ fn render<T>(
             return Err(draw_error(format!("drawing panicked: {what}")));
         }
     };
-    write_png_atomically(path, &tmp, &buf, size)?;
+    write_png_atomically(path, tmp, &buf, size)?;
     Ok(out)
 }
 
-/// A hidden, unique sibling of `path` for the PNG to be encoded into. It ends in `.png` because
-/// plotters' encoder picks the format from the extension, and it lives in the same directory so
-/// that the final rename is atomic.
-fn temp_sibling(path: &Path) -> Result<PathBuf, PlotError> {
-    static SEQ: AtomicU64 = AtomicU64::new(0);
-    let Some(name) = path.file_name() else {
+/// A temporary file beside `path` for the PNG to be encoded into
+/// ([`atomic::temp_beside`]). Its name ends in `.png` because plotters'
+/// encoder picks the format from the extension.
+fn temp_sibling(path: &Path) -> Result<NamedTempFile, PlotError> {
+    if path.file_name().is_none() {
         return Err(invalid(path, "the path has no file name".into()));
-    };
-    Ok(path.with_file_name(format!(
-        ".{}.{}-{}.tmp.png",
-        name.to_string_lossy(),
-        std::process::id(),
-        SEQ.fetch_add(1, Ordering::Relaxed)
-    )))
+    }
+    atomic::temp_beside_with_suffix(path, ".png").map_err(|source| PlotError::Io {
+        path: path.to_path_buf(),
+        action: "creating a temporary file beside it",
+        source,
+    })
 }
 
-/// Encodes `rgb` to `tmp`, then renames it over `path`; `tmp` is removed on any failure.
+/// Encodes `rgb` into `tmp`, syncs it, then renames it over `path`; `tmp`
+/// is removed on any failure (it is a [`NamedTempFile`]).
 fn write_png_atomically(
     path: &Path,
-    tmp: &Path,
+    tmp: NamedTempFile,
     rgb: &[u8],
     (w, h): (u32, u32),
 ) -> Result<(), PlotError> {
     let encoded = {
-        let mut backend = BitMapBackend::new(tmp, (w, h));
+        let mut backend = BitMapBackend::new(tmp.path(), (w, h));
         let r = backend
             .blit_bitmap((0, 0), (w, h), rgb)
             .and_then(|()| backend.present());
-        // On failure the backend's Drop retries the write; the tmp file is removed below.
+        // On failure the backend's Drop retries the write; `tmp` goes below.
         drop(backend);
         r
     };
     if let Err(e) = encoded {
-        let _ = std::fs::remove_file(tmp);
         return Err(PlotError::Draw {
             path: path.to_path_buf(),
-            message: format!("encoding the PNG to {} failed: {e}", tmp.display()),
+            message: format!("encoding the PNG to {} failed: {e}", tmp.path().display()),
         });
     }
-    std::fs::rename(tmp, path).map_err(|source| {
-        let _ = std::fs::remove_file(tmp);
-        PlotError::Io {
+    let io_error = |action| {
+        move |source| PlotError::Io {
             path: path.to_path_buf(),
-            action: "moving the finished PNG into place",
+            action,
             source,
         }
-    })
+    };
+    tmp.as_file()
+        .sync_all()
+        .map_err(io_error("syncing the finished PNG"))?;
+    tmp.persist(path)
+        .map_err(|e| io_error("moving the finished PNG into place")(e.error))?;
+    Ok(())
 }
 
 fn invalid(path: &Path, message: String) -> PlotError {
