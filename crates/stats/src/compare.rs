@@ -9,8 +9,9 @@ use std::path::{Path, PathBuf};
 use serde::Serialize;
 use serde_json::Value;
 
+use crate::error::StatsError;
+use crate::read;
 use crate::tables::{self, Quantiles};
-use crate::{read, StatsError};
 use gestadapt_dataset::shard::manifest::BuildJson;
 
 /// One difference: where, and the two values (`null` where one side has
@@ -163,7 +164,7 @@ fn leaf(out: &mut Vec<Difference>, section: &'static str, key: String, a: &Value
 }
 
 /// Per corpus: windows and the quantiles of each envelope bound, from the
-/// shards (one polars scan, no motion or audio).
+/// shards (a projected read: no motion or audio).
 fn statistics(dir: &Path, build: &BuildJson) -> Result<BTreeMap<String, Value>, StatsError> {
     let shards: Vec<(PathBuf, String)> = build
         .shards
@@ -172,7 +173,11 @@ fn statistics(dir: &Path, build: &BuildJson) -> Result<BTreeMap<String, Value>, 
         .filter(|(p, _)| p.is_file())
         .collect();
     let windows = read::windows(&shards, read::Projection::Envelopes)?;
-    let table = tables::quantiles(windows.corpus_column(), &windows.envelope_columns())?;
+    let table = tables::quantiles(
+        &windows.corpora,
+        &windows.corpus,
+        &windows.envelope_columns(),
+    );
     let counts = windows.per_corpus();
     let mut out = BTreeMap::new();
     for (c, name) in windows.corpora.iter().enumerate() {

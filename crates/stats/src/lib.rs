@@ -4,14 +4,19 @@
 //! share of the pooled workspace, the cross-recording envelope analysis of
 //! §III-C, the Fig. 2 views, and integrity checks.
 //!
-//! [`read`] gets the columns (polars for the small ones, a streaming pass
-//! for motion); [`tables`] makes the per-corpus tables with polars;
-//! [`nearest`], [`coverage`] and [`pca`] are the analyses; [`integrity`]
-//! checks the files; [`report`] writes `report.md`, `report.json` and the
-//! figures through [`gestadapt_pictures::plot`].
+//! This file runs the analysis ([`analyse`]). [`read`] gets the columns
+//! (the shard reader's projected read for the small ones, a streaming pass
+//! for motion); [`tables`] makes the per-corpus tables; [`nearest`],
+//! [`coverage`] and [`pca`] are the analyses; [`integrity`] checks the
+//! files; [`report`] holds the report's types and writes `report.md`,
+//! `report.json` and the figures through [`gestadapt_pictures::plot`];
+//! [`config`] and [`error`] are the settings and the errors; [`compare`]
+//! compares two builds.
 
 pub mod compare;
+pub mod config;
 pub mod coverage;
+pub mod error;
 pub mod integrity;
 pub mod nearest;
 pub mod pca;
@@ -22,240 +27,19 @@ pub mod tables;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use serde::{Deserialize, Serialize};
+pub use config::StatsConfig;
+pub use error::StatsError;
+pub use read::ENVELOPE_NAMES;
+pub use report::{
+    CorpusStats, FunnelRow, Integrity, PcaSummary, Report, View, Views, REPORT_SCHEMA,
+};
 
-use coverage::{Axis, Grid};
-use gestadapt_dataset::shard::manifest::Funnel;
+use coverage::Axis;
 use gestadapt_dataset::shard::manifest::{BuildJson, CorpusSummary};
 use gestadapt_dataset::shard::{HISTORY, STORED};
 use gestadapt_dataset::skeleton::ARM_LENGTH_M;
-use integrity::ShardProblem;
 use read::Windows;
-use tables::{Leak, Quantiles, SplitCount};
-
-/// Version stamped in `report.json`.
-pub const REPORT_SCHEMA: &str = "gestadapt.stats/1";
-
-#[derive(Debug, thiserror::Error)]
-pub enum StatsError {
-    #[error("{}: {source}", path.display())]
-    Io {
-        path: PathBuf,
-        #[source]
-        source: std::io::Error,
-    },
-    #[error(transparent)]
-    Manifest(#[from] gestadapt_dataset::shard::manifest::ManifestError),
-    #[error("polars, {what}: {source}")]
-    Polars {
-        what: String,
-        #[source]
-        source: polars::prelude::PolarsError,
-    },
-    #[error("{}: {source}", path.display())]
-    Parquet {
-        path: PathBuf,
-        #[source]
-        source: parquet::errors::ParquetError,
-    },
-    #[error("{0}")]
-    Shape(String),
-    #[error(transparent)]
-    Plot(#[from] gestadapt_pictures::plot::PlotError),
-}
-
-/// The analyses' settings (the report prints them).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct StatsConfig {
-    /// Cell size of the 3-D workspace grid, metres.
-    pub cell_3d_m: f64,
-    /// Cell size of the front, side and top heatmaps, metres.
-    pub cell_2d_m: f64,
-    /// A corpus's support: the cells covered by at least this share of its
-    /// envelopes (1 % keeps a few stray windows from claiming space).
-    pub support_share: f64,
-    /// Windows per corpus sampled for the PCA (three frames each), evenly
-    /// spaced in build order.
-    pub pca_windows_per_corpus: usize,
-}
-
-impl Default for StatsConfig {
-    fn default() -> StatsConfig {
-        StatsConfig {
-            cell_3d_m: 0.02,
-            cell_2d_m: 0.01,
-            support_share: 0.01,
-            pca_windows_per_corpus: 400,
-        }
-    }
-}
-
-/// The funnel of one corpus (or the total), from `build.json`, with the
-/// windows and recordings per side as the shards hold them.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct FunnelRow {
-    pub recordings: u64,
-    pub hours: f64,
-    /// Candidates, each filter's drops, kept (flattened into the row).
-    #[serde(flatten)]
-    pub funnel: Funnel,
-    pub train: SplitCount,
-    pub test: SplitCount,
-    /// Recordings the build skipped.
-    pub skipped: u64,
-}
-
-/// One corpus's (or the pooled) spatial statistics.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct CorpusStats {
-    pub windows: u64,
-    /// Quantiles of each envelope bound (lx … uz), arm lengths (0.69 m).
-    pub envelope: BTreeMap<String, Quantiles>,
-    /// Quantiles of the envelope box volume, m³.
-    pub box_volume_m3: Quantiles,
-    /// Mean wrist speed over a window's target frames (both wrists), m/s.
-    pub wrist_speed_m_s: Quantiles,
-    /// The farthest either wrist gets from spine3 over the target frames, m.
-    pub reach_m: Quantiles,
-    /// Distance to the nearest envelope of another recording (Euclidean
-    /// over the six bounds, in cm): wrist envelopes and whole-upper-body
-    /// envelopes.
-    pub nearest_wrist_cm: Quantiles,
-    pub nearest_body_cm: Quantiles,
-    /// The volume of the corpus's support (see [`StatsConfig::support_share`]), m³.
-    pub support_m3: f64,
-    /// That support as a share of the union of all corpora's supports.
-    pub workspace_share: f64,
-}
-
-/// Damage the report must show loudly.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct Integrity {
-    pub shards: Vec<ShardProblem>,
-    /// Recordings with windows on both sides.
-    pub leaks: Vec<Leak>,
-    /// Rows whose `split` column disagrees with their shard's folder.
-    pub misfiled_rows: u64,
-    pub non_finite_windows: u64,
-    pub non_unit_windows: u64,
-    /// Windows whose envelope does not hold their own target-frame wrists.
-    pub envelope_misses: u64,
-    /// Corpora whose windows in the shards differ from `build.json`'s count.
-    pub count_mismatches: Vec<String>,
-    /// A few windows of each kind, `recording@start_frame: what`.
-    pub examples: Vec<String>,
-}
-
-/// At most this many example windows are kept (the counts are complete).
-const MAX_EXAMPLES: usize = 20;
-
-impl Integrity {
-    fn example(&mut self, line: String) {
-        if self.examples.len() < MAX_EXAMPLES {
-            self.examples.push(line);
-        }
-    }
-
-    /// One line per problem (and per example), for stderr and the report.
-    pub fn lines(&self) -> Vec<String> {
-        let mut lines: Vec<String> = self
-            .shards
-            .iter()
-            .map(|s| format!("shard `{}`: {}", s.path, s.problem))
-            .collect();
-        lines.extend(self.leaks.iter().map(|l| {
-            format!(
-                "split leak: `{}` ({}) has windows on {}",
-                l.recording,
-                l.corpus,
-                l.sides.join(" and ")
-            )
-        }));
-        for (count, what) in [
-            (
-                self.misfiled_rows,
-                "rows whose split column disagrees with their shard's folder",
-            ),
-            (self.non_finite_windows, "windows with a non-finite feature"),
-            (self.non_unit_windows, "windows with a non-unit direction"),
-            (
-                self.envelope_misses,
-                "windows whose envelope does not hold their wrists",
-            ),
-        ] {
-            if count > 0 {
-                lines.push(format!("{count} {what}"));
-            }
-        }
-        lines.extend(
-            self.count_mismatches
-                .iter()
-                .map(|m| format!("window count: {m}")),
-        );
-        lines.extend(self.examples.iter().map(|e| format!("e.g. {e}")));
-        lines
-    }
-
-    /// How many problems there are, all kinds together.
-    pub fn problems(&self) -> u64 {
-        self.shards.len() as u64
-            + self.leaks.len() as u64
-            + self.misfiled_rows
-            + self.non_finite_windows
-            + self.non_unit_windows
-            + self.envelope_misses
-            + self.count_mismatches.len() as u64
-    }
-}
-
-/// The PCA of the sampled frames.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct PcaSummary {
-    pub frames: u64,
-    /// Share of the variance of PC1 and PC2.
-    pub explained: Vec<f64>,
-}
-
-/// `report.json`.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Report {
-    pub schema: String,
-    pub gestadapt_version: String,
-    /// The build's own facts.
-    pub build_version: String,
-    pub build_config_sha256: String,
-    pub config: StatsConfig,
-    pub shards: u64,
-    pub windows: u64,
-    pub funnel: BTreeMap<String, FunnelRow>,
-    pub funnel_total: FunnelRow,
-    pub corpora: BTreeMap<String, CorpusStats>,
-    pub pooled: CorpusStats,
-    pub pca: PcaSummary,
-    pub integrity: Integrity,
-    /// Figure files written beside `report.json`.
-    pub figures: Vec<String>,
-}
-
-/// What the analysis hands the figures (not in `report.json`).
-pub struct Views {
-    pub corpora: Vec<String>,
-    /// PC1/PC2 coordinates of each corpus's sampled frames.
-    pub pca_points: Vec<Vec<[f32; 2]>>,
-    /// Front (x-y), side (z-y) and top (x-z): pooled counts and each
-    /// corpus's support.
-    pub views: Vec<View>,
-    pub nearest_wrist_cm: Vec<f64>,
-    pub nearest_body_cm: Vec<f64>,
-}
-
-pub struct View {
-    pub name: &'static str,
-    pub axes: [&'static str; 2],
-    pub pooled: Grid,
-    pub supports: Vec<Vec<bool>>,
-}
+use tables::{Quantiles, SplitCount};
 
 /// The front, side and top views: their names, and the box axes on the
 /// horizontal and vertical axis (0 = x, 1 = y, 2 = z).
@@ -301,7 +85,7 @@ pub fn analyse(
     let per_corpus = windows.per_corpus();
     progress(Step::Tick);
 
-    let sides = tables::sides(&windows.labels)?;
+    let sides = tables::sides(windows.labels());
     integrity.leaks = sides.leaks.clone();
     integrity.misfiled_rows = sides.misfiled;
 
@@ -370,7 +154,7 @@ pub fn analyse(
     ));
     values.push(("nearest_wrist_cm", nearest_wrist.clone()));
     values.push(("nearest_body_cm", nearest_body.clone()));
-    let table = tables::quantiles(windows.corpus_column(), &values)?;
+    let table = tables::quantiles(&windows.corpora, &windows.corpus, &values);
     progress(Step::Tick);
 
     progress(Step::Stage("workspace coverage and PCA", 2));
@@ -440,9 +224,6 @@ pub fn analyse(
     };
     Ok((report, views))
 }
-
-/// The envelope bounds' names, in their stored order.
-pub const ENVELOPE_NAMES: [&str; 6] = ["lx", "ux", "ly", "uy", "lz", "uz"];
 
 fn corpus_stats(q: &BTreeMap<String, Quantiles>) -> CorpusStats {
     CorpusStats {

@@ -1,7 +1,8 @@
 //! Reading a build's shards for the statistics: the small per-window
-//! columns through one polars lazy scan (projection: never motion or
-//! audio), and the motion column in a separate streaming pass, shard by
-//! shard in bounded batches, for the integrity checks and the PCA sample.
+//! columns through the shard reader's projected read (never motion or
+//! audio), shards in parallel, and the motion column in a separate
+//! streaming pass, shard by shard in bounded batches, for the integrity
+//! checks and the PCA sample.
 
 use std::collections::HashMap;
 use std::fs::File;
@@ -10,15 +11,16 @@ use std::path::{Path, PathBuf};
 use arrow::array::{Array, FixedSizeListArray, Float32Array};
 use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
 use parquet::arrow::ProjectionMask;
-use polars::prelude::*;
 use rayon::prelude::*;
 
-use super::{StatsError, ENVELOPE_NAMES};
+use crate::error::StatsError;
 use gestadapt_dataset::features::FEATURE_DIM;
+use gestadapt_dataset::shard::reader::{self, ReaderError};
 use gestadapt_dataset::shard::{column, HISTORY, STORED};
 
 /// Per-window columns of every listed shard, in build order (shards as
-/// `build.json` lists them, rows in file order).
+/// `build.json` lists them, rows in file order). Text columns are stored
+/// as codes into their sorted distinct values.
 #[derive(Clone, Debug, Default)]
 pub struct Windows {
     /// Distinct corpus names, sorted; `corpus[i]` indexes it.
@@ -27,10 +29,13 @@ pub struct Windows {
     /// Distinct recording ids, sorted; `recording[i]` indexes it.
     pub recordings: Vec<String>,
     pub recording: Vec<u32>,
-    /// The label columns for the polars tables: `corpus`, `recording`,
-    /// `split` (the rows' column) and `folder` (the split folder of the
-    /// shard holding the row).
-    pub labels: DataFrame,
+    /// Distinct values of the rows' `split` column; `split[i]` indexes it.
+    pub splits: Vec<String>,
+    pub split: Vec<u32>,
+    /// Distinct split folders of the shards; `folder[i]` indexes it (the
+    /// folder of the shard holding row `i`).
+    pub folders: Vec<String>,
+    pub folder: Vec<u32>,
     pub start_frame: Vec<i32>,
     /// 34 × (left xyz, right xyz) metres per window, window-major; empty
     /// when read with [`Projection::Envelopes`].
@@ -49,18 +54,24 @@ impl Windows {
         self.corpus.is_empty()
     }
 
-    /// The `corpus` label column (one row per window), for the polars tables.
-    pub fn corpus_column(&self) -> &Column {
-        self.labels
-            .column(column::CORPUS)
-            .expect("the labels hold the corpus column")
-    }
-
     /// How many windows each corpus (by index) has.
     pub fn per_corpus(&self) -> Vec<usize> {
         let mut counts = vec![0; self.corpora.len()];
         self.corpus.iter().for_each(|&c| counts[c as usize] += 1);
         counts
+    }
+
+    /// Each row's labels: corpus, recording, split (the row's column) and
+    /// folder (the split folder of the shard holding it).
+    pub fn labels(&self) -> impl Iterator<Item = [&str; 4]> + '_ {
+        (0..self.len()).map(|i| {
+            [
+                self.corpora[self.corpus[i] as usize].as_str(),
+                self.recordings[self.recording[i] as usize].as_str(),
+                self.splits[self.split[i] as usize].as_str(),
+                self.folders[self.folder[i] as usize].as_str(),
+            ]
+        })
     }
 
     /// Window `i`'s wrists: 34 frames × 6 values.
@@ -90,12 +101,8 @@ impl Windows {
     }
 }
 
-fn polars_error(what: &str) -> impl FnOnce(PolarsError) -> StatsError + '_ {
-    move |source| StatsError::Polars {
-        what: what.to_string(),
-        source,
-    }
-}
+/// The envelope bounds' names, in their stored order.
+pub const ENVELOPE_NAMES: [&str; 6] = ["lx", "ux", "ly", "uy", "lz", "uz"];
 
 /// Which columns beside the labels [`windows`] reads.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -106,123 +113,104 @@ pub enum Projection {
     EnvelopesAndWrists,
 }
 
+/// The columns of one shard, before the text columns become codes.
+#[derive(Default)]
+struct ShardColumns {
+    corpus: Vec<String>,
+    recording: Vec<String>,
+    split: Vec<String>,
+    start_frame: Vec<i32>,
+    envelope: Vec<f32>,
+    body_envelope: Vec<f32>,
+    wrists: Vec<f32>,
+}
+
 /// Reads the label and envelope columns (and the wrists, if asked) of
-/// `shards` (paths of existing files, with their split folder) with one
-/// lazy scan.
+/// `shards` (paths of existing files, with their split folder), one
+/// projected read per shard, shards in parallel.
 pub fn windows(
     shards: &[(PathBuf, String)],
     projection: Projection,
 ) -> Result<Windows, StatsError> {
-    if shards.is_empty() {
-        return Ok(Windows {
-            labels: empty_labels(),
-            ..Windows::default()
-        });
-    }
-    let paths: Vec<PlRefPath> = shards
+    let read: Vec<ShardColumns> = shards
+        .par_iter()
+        .map(|(path, _)| shard_columns(path, projection))
+        .collect::<Result<_, ReaderError>>()?;
+    let rows = |c: &ShardColumns| c.corpus.len();
+    let folder: Vec<String> = shards
         .iter()
-        .map(|(p, _)| PlRefPath::try_from_path(p))
-        .collect::<PolarsResult<_>>()
-        .map_err(polars_error("shard paths"))?;
-    let args = ScanArgsParquet {
-        include_file_paths: Some("file".into()),
-        ..Default::default()
-    };
-    let mut columns = vec![
-        col("file"),
-        col(column::CORPUS),
-        col(column::RECORDING),
-        col(column::SPLIT),
-        col(column::START_FRAME),
-        col(column::ENVELOPE),
-        col(column::BODY_ENVELOPE),
-    ];
-    if projection == Projection::EnvelopesAndWrists {
-        columns.push(col(column::WRISTS));
-    }
-    let frame = LazyFrame::scan_parquet_files(paths.into_iter().collect(), args)
-        .map_err(polars_error("scanning the shards"))?
-        .select(columns)
-        .collect()
-        .map_err(polars_error("reading the shards"))?;
-    let folder_of: HashMap<String, &str> = shards
-        .iter()
-        .map(|(p, folder)| (p.to_string_lossy().to_string(), folder.as_str()))
+        .zip(&read)
+        .flat_map(|((_, folder), c)| std::iter::repeat_n(folder.clone(), rows(c)))
         .collect();
-    let folder: Vec<&str> = strings(&frame, "file")?
-        .iter()
-        .map(|f| folder_of.get(f).copied().unwrap_or("?"))
-        .collect();
-    let labels = frame
-        .select(["corpus", "recording", "split"])
-        .and_then(|mut l| {
-            l.with_column(Column::new("folder".into(), folder))?;
-            Ok(l)
-        })
-        .map_err(polars_error("label columns"))?;
-    let (corpora, corpus) = codes(strings(&frame, column::CORPUS)?);
-    let (recordings, recording) = codes(strings(&frame, column::RECORDING)?);
-    let start_frame = frame
-        .column(column::START_FRAME)
-        .and_then(|c| c.i32().map(|a| a.iter().map(|v| v.unwrap_or(-1)).collect()))
-        .map_err(polars_error(column::START_FRAME))?;
+    let mut all = ShardColumns::default();
+    for c in read {
+        all.corpus.extend(c.corpus);
+        all.recording.extend(c.recording);
+        all.split.extend(c.split);
+        all.start_frame.extend(c.start_frame);
+        all.envelope.extend(c.envelope);
+        all.body_envelope.extend(c.body_envelope);
+        all.wrists.extend(c.wrists);
+    }
+    let (corpora, corpus) = codes(all.corpus);
+    let (recordings, recording) = codes(all.recording);
+    let (splits, split) = codes(all.split);
+    let (folders, folder) = codes(folder);
     Ok(Windows {
         corpus: corpus.into_iter().map(|c| c as u16).collect(),
         corpora,
         recording,
         recordings,
-        labels,
-        start_frame,
-        wrists: match projection {
-            Projection::EnvelopesAndWrists => floats(&frame, column::WRISTS, STORED * 6)?,
-            Projection::Envelopes => Vec::new(),
-        },
-        envelope: sixes(floats(&frame, column::ENVELOPE, 6)?),
-        body_envelope: sixes(floats(&frame, column::BODY_ENVELOPE, 6)?),
+        split,
+        splits,
+        folder,
+        folders,
+        start_frame: all.start_frame,
+        wrists: all.wrists,
+        envelope: sixes(all.envelope),
+        body_envelope: sixes(all.body_envelope),
     })
 }
 
-/// The label columns of a build with no rows (every shard left out).
-fn empty_labels() -> DataFrame {
-    let text = |name: &str| Column::new(name.into(), Vec::<String>::new());
-    DataFrame::new_infer_height(
-        ["corpus", "recording", "split", "folder"]
-            .map(text)
-            .to_vec(),
-    )
-    .expect("columns of one length")
-}
-
-fn strings(frame: &DataFrame, name: &str) -> Result<Vec<String>, StatsError> {
-    let column = frame
-        .column(name)
-        .and_then(|c| c.str().cloned())
-        .map_err(polars_error(name))?;
-    Ok(column
-        .iter()
-        .map(|v| v.unwrap_or_default().to_string())
-        .collect())
-}
-
-/// The values of FixedSizeList column `name`, `width` per row, flattened.
-fn floats(frame: &DataFrame, name: &str, width: usize) -> Result<Vec<f32>, StatsError> {
-    let array = frame
-        .column(name)
-        .and_then(|c| c.array().cloned())
-        .map_err(polars_error(name))?;
-    if array.width() != width || array.null_count() != 0 {
-        return Err(StatsError::Shape(format!(
-            "column `{name}` has width {} and {} nulls (expected {width}, none)",
-            array.width(),
-            array.null_count()
-        )));
+/// The label, envelope and (if asked) wrist columns of one shard.
+fn shard_columns(path: &Path, projection: Projection) -> Result<ShardColumns, ReaderError> {
+    let mut names = vec![
+        column::CORPUS,
+        column::RECORDING,
+        column::SPLIT,
+        column::START_FRAME,
+        column::ENVELOPE,
+        column::BODY_ENVELOPE,
+    ];
+    let wrists = projection == Projection::EnvelopesAndWrists;
+    if wrists {
+        names.push(column::WRISTS);
     }
-    let inner = array.get_inner();
-    let values = inner.f32().map_err(polars_error(name))?;
-    if values.null_count() != 0 {
-        return Err(StatsError::Shape(format!("column `{name}` holds nulls")));
+    let mut out = ShardColumns::default();
+    for batch in reader::read_columns(path, &names)? {
+        let text = |name| -> Result<Vec<String>, ReaderError> {
+            let column = reader::strings(path, &batch, name)?;
+            Ok(column
+                .iter()
+                .map(|v| v.unwrap_or_default().to_string())
+                .collect())
+        };
+        out.corpus.extend(text(column::CORPUS)?);
+        out.recording.extend(text(column::RECORDING)?);
+        out.split.extend(text(column::SPLIT)?);
+        let start = reader::int32s(path, &batch, column::START_FRAME)?;
+        out.start_frame
+            .extend(start.iter().map(|v| v.unwrap_or(-1)));
+        let floats = |name, width| -> Result<&[f32], ReaderError> {
+            Ok(reader::list_values::<Float32Array>(path, &batch, name, width)?.values())
+        };
+        out.envelope.extend(floats(column::ENVELOPE, 6)?);
+        out.body_envelope.extend(floats(column::BODY_ENVELOPE, 6)?);
+        if wrists {
+            out.wrists.extend(floats(column::WRISTS, STORED * 6)?);
+        }
     }
-    Ok(values.into_no_null_iter().collect())
+    Ok(out)
 }
 
 fn sixes(values: Vec<f32>) -> Vec<[f32; 6]> {

@@ -1,14 +1,192 @@
-//! Writing a stats report: `report.json` (the [`Report`]), `report.md`
+//! A stats report: its types ([`Report`], and the [`Views`] the figures
+//! draw) and writing it: `report.json` (the [`Report`]), `report.md`
 //! (the same numbers as tables, integrity first, with the paper's figures
 //! beside ours) and the PNG figures. Every file is written to a temporary
 //! name and renamed.
 
+use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::Path;
 
-use super::tables::Quantiles;
-use super::{Report, StatsError, Views, ENVELOPE_NAMES};
+use serde::{Deserialize, Serialize};
+
+use crate::config::StatsConfig;
+use crate::coverage::Grid;
+use crate::error::StatsError;
+use crate::integrity::ShardProblem;
+use crate::read::ENVELOPE_NAMES;
+use crate::tables::{Leak, Quantiles, SplitCount};
+use gestadapt_dataset::shard::manifest::Funnel;
 use gestadapt_pictures::plot::{self, Bars, Outline, Series};
+
+/// Version stamped in `report.json`.
+pub const REPORT_SCHEMA: &str = "gestadapt.stats/1";
+
+/// The funnel of one corpus (or the total), from `build.json`, with the
+/// windows and recordings per side as the shards hold them.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct FunnelRow {
+    pub recordings: u64,
+    pub hours: f64,
+    /// Candidates, each filter's drops, kept (flattened into the row).
+    #[serde(flatten)]
+    pub funnel: Funnel,
+    pub train: SplitCount,
+    pub test: SplitCount,
+    /// Recordings the build skipped.
+    pub skipped: u64,
+}
+
+/// One corpus's (or the pooled) spatial statistics.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct CorpusStats {
+    pub windows: u64,
+    /// Quantiles of each envelope bound (lx … uz), arm lengths (0.69 m).
+    pub envelope: BTreeMap<String, Quantiles>,
+    /// Quantiles of the envelope box volume, m³.
+    pub box_volume_m3: Quantiles,
+    /// Mean wrist speed over a window's target frames (both wrists), m/s.
+    pub wrist_speed_m_s: Quantiles,
+    /// The farthest either wrist gets from spine3 over the target frames, m.
+    pub reach_m: Quantiles,
+    /// Distance to the nearest envelope of another recording (Euclidean
+    /// over the six bounds, in cm): wrist envelopes and whole-upper-body
+    /// envelopes.
+    pub nearest_wrist_cm: Quantiles,
+    pub nearest_body_cm: Quantiles,
+    /// The volume of the corpus's support (see [`StatsConfig::support_share`]), m³.
+    pub support_m3: f64,
+    /// That support as a share of the union of all corpora's supports.
+    pub workspace_share: f64,
+}
+
+/// Damage the report must show loudly.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Integrity {
+    pub shards: Vec<ShardProblem>,
+    /// Recordings with windows on both sides.
+    pub leaks: Vec<Leak>,
+    /// Rows whose `split` column disagrees with their shard's folder.
+    pub misfiled_rows: u64,
+    pub non_finite_windows: u64,
+    pub non_unit_windows: u64,
+    /// Windows whose envelope does not hold their own target-frame wrists.
+    pub envelope_misses: u64,
+    /// Corpora whose windows in the shards differ from `build.json`'s count.
+    pub count_mismatches: Vec<String>,
+    /// A few windows of each kind, `recording@start_frame: what`.
+    pub examples: Vec<String>,
+}
+
+/// At most this many example windows are kept (the counts are complete).
+const MAX_EXAMPLES: usize = 20;
+
+impl Integrity {
+    pub(crate) fn example(&mut self, line: String) {
+        if self.examples.len() < MAX_EXAMPLES {
+            self.examples.push(line);
+        }
+    }
+
+    /// One line per problem (and per example), for stderr and the report.
+    pub fn lines(&self) -> Vec<String> {
+        let mut lines: Vec<String> = self
+            .shards
+            .iter()
+            .map(|s| format!("shard `{}`: {}", s.path, s.problem))
+            .collect();
+        lines.extend(self.leaks.iter().map(|l| {
+            format!(
+                "split leak: `{}` ({}) has windows on {}",
+                l.recording,
+                l.corpus,
+                l.sides.join(" and ")
+            )
+        }));
+        for (count, what) in [
+            (
+                self.misfiled_rows,
+                "rows whose split column disagrees with their shard's folder",
+            ),
+            (self.non_finite_windows, "windows with a non-finite feature"),
+            (self.non_unit_windows, "windows with a non-unit direction"),
+            (
+                self.envelope_misses,
+                "windows whose envelope does not hold their wrists",
+            ),
+        ] {
+            if count > 0 {
+                lines.push(format!("{count} {what}"));
+            }
+        }
+        lines.extend(
+            self.count_mismatches
+                .iter()
+                .map(|m| format!("window count: {m}")),
+        );
+        lines.extend(self.examples.iter().map(|e| format!("e.g. {e}")));
+        lines
+    }
+
+    /// How many problems there are, all kinds together.
+    pub fn problems(&self) -> u64 {
+        self.shards.len() as u64
+            + self.leaks.len() as u64
+            + self.misfiled_rows
+            + self.non_finite_windows
+            + self.non_unit_windows
+            + self.envelope_misses
+            + self.count_mismatches.len() as u64
+    }
+}
+
+/// The PCA of the sampled frames.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct PcaSummary {
+    pub frames: u64,
+    /// Share of the variance of PC1 and PC2.
+    pub explained: Vec<f64>,
+}
+
+/// `report.json`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Report {
+    pub schema: String,
+    pub gestadapt_version: String,
+    /// The build's own facts.
+    pub build_version: String,
+    pub build_config_sha256: String,
+    pub config: StatsConfig,
+    pub shards: u64,
+    pub windows: u64,
+    pub funnel: BTreeMap<String, FunnelRow>,
+    pub funnel_total: FunnelRow,
+    pub corpora: BTreeMap<String, CorpusStats>,
+    pub pooled: CorpusStats,
+    pub pca: PcaSummary,
+    pub integrity: Integrity,
+    /// Figure files written beside `report.json`.
+    pub figures: Vec<String>,
+}
+
+/// What the analysis hands the figures (not in `report.json`).
+pub struct Views {
+    pub corpora: Vec<String>,
+    /// PC1/PC2 coordinates of each corpus's sampled frames.
+    pub pca_points: Vec<Vec<[f32; 2]>>,
+    /// Front (x-y), side (z-y) and top (x-z): pooled counts and each
+    /// corpus's support.
+    pub views: Vec<View>,
+    pub nearest_wrist_cm: Vec<f64>,
+    pub nearest_body_cm: Vec<f64>,
+}
+
+pub struct View {
+    pub name: &'static str,
+    pub axes: [&'static str; 2],
+    pub pooled: Grid,
+    pub supports: Vec<Vec<bool>>,
+}
 
 /// The paper's dataset (§III-C), for the side-by-side lines.
 const PAPER_CANDIDATES: u64 = 799_996;

@@ -1,13 +1,10 @@
-//! The report's per-corpus tables, as polars group-bys over per-window
-//! columns: quantiles of each statistic per corpus and pooled, windows and
-//! recordings per split, and the recordings found on both sides.
+//! The report's per-corpus tables over per-window columns: quantiles of
+//! each statistic per corpus and pooled, windows and recordings per split,
+//! and the recordings found on both sides.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 
-use polars::prelude::*;
 use serde::{Deserialize, Serialize};
-
-use super::StatsError;
 
 /// The quantiles the tables give, and their names in `report.json`.
 pub const QUANTILES: [(f64, &str); 5] = [
@@ -29,22 +26,43 @@ pub struct Quantiles {
 }
 
 impl Quantiles {
-    fn set(&mut self, name: &str, value: Option<f64>) {
-        match name {
-            "p5" => self.p5 = value,
-            "p25" => self.p25 = value,
-            "p50" => self.p50 = value,
-            "p75" => self.p75 = value,
-            _ => self.p95 = value,
+    /// The [`QUANTILES`] of `values` (the `None`s left out; sorted in the
+    /// total order, so a NaN sorts last), a non-finite result given as
+    /// `None`.
+    pub fn of(values: impl Iterator<Item = Option<f64>>) -> Quantiles {
+        let mut sorted: Vec<f64> = values.flatten().collect();
+        sorted.sort_unstable_by(f64::total_cmp);
+        let [p5, p25, p50, p75, p95] =
+            QUANTILES.map(|(q, _)| quantile(&sorted, q).filter(|v| v.is_finite()));
+        Quantiles {
+            p5,
+            p25,
+            p50,
+            p75,
+            p95,
         }
     }
 }
 
-fn polars_error(what: &'static str) -> impl FnOnce(PolarsError) -> StatsError {
-    move |source| StatsError::Polars {
-        what: what.to_string(),
-        source,
+/// Quantile `q` of sorted `values` by linear interpolation between the
+/// ranks around h = (n − 1)·q, as numpy's default (and polars' `Linear`)
+/// compute it: v[⌊h⌋] + (h − ⌊h⌋)·(v[⌊h⌋+1] − v[⌊h⌋]).
+fn quantile(sorted: &[f64], q: f64) -> Option<f64> {
+    let n = sorted.len();
+    if n < 2 {
+        return sorted.first().copied();
     }
+    let h = (n - 1) as f64 * q;
+    let (low, high) = ((h as usize).min(n - 1), h.ceil() as usize);
+    let lower = sorted[low];
+    if low == high {
+        return Some(lower);
+    }
+    let upper = sorted[low + 1];
+    if lower == upper {
+        return Some(lower);
+    }
+    Some((h - low as f64) * (upper - lower) + lower)
 }
 
 /// Named per-window f64 columns (`None` where a value does not exist, e.g.
@@ -54,69 +72,35 @@ pub type Values = [(&'static str, Vec<Option<f64>>)];
 /// Quantiles of every column, per corpus (sorted) and pooled (key `None`).
 pub type QuantileTable = BTreeMap<Option<String>, BTreeMap<String, Quantiles>>;
 
-/// [`QUANTILES`] of each of `values` per corpus (`corpus`, the labels'
-/// column, one row per window) and pooled.
-pub fn quantiles(corpus: &Column, values: &Values) -> Result<QuantileTable, StatsError> {
-    let mut series = vec![corpus.clone()];
-    for (name, values) in values {
-        series.push(Column::new((*name).into(), values));
-    }
-    let frame = DataFrame::new_infer_height(series).map_err(polars_error("per-window table"))?;
-    let aggregates: Vec<Expr> = values
-        .iter()
-        .flat_map(|(name, _)| {
-            QUANTILES.iter().map(move |(q, label)| {
-                col(*name)
-                    .quantile(lit(*q), QuantileMethod::Linear)
-                    .cast(DataType::Float64)
-                    .alias(format!("{name}.{label}"))
-            })
-        })
-        .collect();
-    let per_corpus = frame
-        .clone()
-        .lazy()
-        .group_by([col("corpus")])
-        .agg(aggregates.clone())
-        .sort(["corpus"], Default::default())
-        .collect()
-        .map_err(polars_error("quantiles per corpus"))?;
-    let pooled = frame
-        .lazy()
-        .select(aggregates)
-        .collect()
-        .map_err(polars_error("pooled quantiles"))?;
+/// [`QUANTILES`] of each of `values` per corpus (`corpus[i]` indexes
+/// `corpora`, one row per window) and pooled.
+pub fn quantiles(corpora: &[String], corpus: &[u16], values: &Values) -> QuantileTable {
     let mut table = QuantileTable::new();
-    let corpora = per_corpus
-        .column("corpus")
-        .and_then(|c| c.str().cloned())
-        .map_err(polars_error("corpus"))?;
-    for (row, corpus) in corpora.iter().enumerate() {
-        let corpus = corpus.unwrap_or_default().to_string();
-        table.insert(Some(corpus), read_row(&per_corpus, row, values)?);
-    }
-    table.insert(None, read_row(&pooled, 0, values)?);
-    Ok(table)
-}
-
-fn read_row(
-    frame: &DataFrame,
-    row: usize,
-    values: &Values,
-) -> Result<BTreeMap<String, Quantiles>, StatsError> {
-    let mut out = BTreeMap::new();
-    for (name, _) in values {
-        let mut q = Quantiles::default();
-        for (_, label) in QUANTILES {
-            let value = frame
-                .column(&format!("{name}.{label}"))
-                .and_then(|c| c.f64().map(|a| a.get(row)))
-                .map_err(polars_error("a quantile"))?;
-            q.set(label, value.filter(|v| v.is_finite()));
+    for (c, name) in corpora.iter().enumerate() {
+        let rows = || {
+            corpus
+                .iter()
+                .enumerate()
+                .filter(move |(_, &k)| k as usize == c)
+        };
+        if rows().next().is_none() {
+            continue;
         }
-        out.insert(name.to_string(), q);
+        let columns = values
+            .iter()
+            .map(|(column, v)| {
+                let q = Quantiles::of(rows().map(|(i, _)| v[i]));
+                (column.to_string(), q)
+            })
+            .collect();
+        table.insert(Some(name.clone()), columns);
     }
-    Ok(out)
+    let pooled = values
+        .iter()
+        .map(|(column, v)| (column.to_string(), Quantiles::of(v.iter().copied())))
+        .collect();
+    table.insert(None, pooled);
+    table
 }
 
 /// Windows and recordings of one split of one corpus.
@@ -144,106 +128,50 @@ pub struct Sides {
 }
 
 /// Counts windows and recordings by corpus and split side (the folder),
-/// and finds leaks, with polars group-bys over the label columns
-/// (`corpus`, `recording`, `split`, `folder`: [`super::read::Windows::labels`]).
-pub fn sides(frame: &DataFrame) -> Result<Sides, StatsError> {
-    let counted = frame
-        .clone()
-        .lazy()
-        .group_by([col("corpus"), col("folder")])
-        .agg([
-            len().cast(DataType::UInt64).alias("windows"),
-            col("recording")
-                .n_unique()
-                .cast(DataType::UInt64)
-                .alias("recordings"),
-        ])
-        .sort(["corpus", "folder"], Default::default())
-        .collect()
-        .map_err(polars_error("counts per split"))?;
-    let text = |frame: &DataFrame, name: &'static str| -> Result<Vec<String>, StatsError> {
-        Ok(frame
-            .column(name)
-            .and_then(|c| c.str().cloned())
-            .map_err(polars_error(name))?
-            .iter()
-            .map(|v| v.unwrap_or_default().to_string())
-            .collect())
-    };
-    let number = |frame: &DataFrame, name: &'static str| -> Result<Vec<u64>, StatsError> {
-        Ok(frame
-            .column(name)
-            .and_then(|c| c.u64().cloned())
-            .map_err(polars_error(name))?
-            .iter()
-            .map(|v| v.unwrap_or(0))
-            .collect())
-    };
-    let mut counts = BTreeMap::new();
-    let (c, f) = (text(&counted, "corpus")?, text(&counted, "folder")?);
-    let (w, r) = (
-        number(&counted, "windows")?,
-        number(&counted, "recordings")?,
-    );
-    for i in 0..c.len() {
-        counts.insert(
-            (c[i].clone(), f[i].clone()),
-            SplitCount {
-                windows: w[i],
-                recordings: r[i],
-            },
-        );
+/// and finds leaks, over each row's labels: corpus, recording, split (the
+/// row's column) and folder ([`super::read::Windows::labels`]).
+pub fn sides<'a>(rows: impl Iterator<Item = [&'a str; 4]>) -> Sides {
+    let mut counted: BTreeMap<(&str, &str), (u64, BTreeSet<&str>)> = BTreeMap::new();
+    // A side is a split value or a folder: both count, per recording.
+    let mut sides_of: BTreeMap<(&str, &str), BTreeSet<&str>> = BTreeMap::new();
+    let mut misfiled = 0;
+    for [corpus, recording, split, folder] in rows {
+        let (windows, recordings) = counted.entry((corpus, folder)).or_default();
+        *windows += 1;
+        recordings.insert(recording);
+        let sides = sides_of.entry((recording, corpus)).or_default();
+        sides.insert(split);
+        sides.insert(folder);
+        misfiled += u64::from(split != folder);
     }
-    // A side is a split value or a folder: concatenate both per row.
-    let both = concat(
-        [
-            frame.clone().lazy().select([
-                col("recording"),
-                col("corpus"),
-                col("split").alias("side"),
-            ]),
-            frame.clone().lazy().select([
-                col("recording"),
-                col("corpus"),
-                col("folder").alias("side"),
-            ]),
-        ],
-        UnionArgs::default(),
-    )
-    .map_err(polars_error("sides"))?;
-    let leaked = both
-        .group_by([col("recording"), col("corpus")])
-        .agg([
-            col("side").n_unique().cast(DataType::UInt64).alias("n"),
-            col("side").min().alias("first"),
-            col("side").max().alias("last"),
-        ])
-        .filter(col("n").gt(lit(1u64)))
-        .sort(["recording"], Default::default())
-        .collect()
-        .map_err(polars_error("leaks"))?;
-    let (rec, cor) = (text(&leaked, "recording")?, text(&leaked, "corpus")?);
-    let (first, last) = (text(&leaked, "first")?, text(&leaked, "last")?);
-    let leaks = (0..rec.len())
-        .map(|i| Leak {
-            recording: rec[i].clone(),
-            corpus: cor[i].clone(),
-            sides: vec![first[i].clone(), last[i].clone()],
+    let counts = counted
+        .into_iter()
+        .map(|((corpus, folder), (windows, recordings))| {
+            let count = SplitCount {
+                windows,
+                recordings: recordings.len() as u64,
+            };
+            ((corpus.to_string(), folder.to_string()), count)
         })
         .collect();
-    let misfiled = frame
-        .clone()
-        .lazy()
-        .filter(col("split").neq(col("folder")))
-        .select([len().cast(DataType::UInt64).alias("n")])
-        .collect()
-        .map_err(polars_error("misfiled rows"))?;
-    let misfiled = number(&misfiled, "n")?.first().copied().unwrap_or(0);
-    Ok(Sides {
+    let leaks = sides_of
+        .into_iter()
+        .filter(|(_, sides)| sides.len() > 1)
+        .map(|((recording, corpus), sides)| Leak {
+            recording: recording.to_string(),
+            corpus: corpus.to_string(),
+            sides: [sides.first(), sides.last()]
+                .into_iter()
+                .flatten()
+                .map(|s| s.to_string())
+                .collect(),
+        })
+        .collect();
+    Sides {
         counts,
         leaks,
         misfiled,
-    })
+    }
 }
 
 #[cfg(test)]
@@ -254,7 +182,8 @@ mod tests {
     fn quantiles_interpolate_linearly_like_numpy() {
         // numpy.quantile([1, 2, 3, 4, 5, 10], q) for q = .05 .25 .5 .75 .95
         // is 1.25, 2.25, 3.5, 4.75, 8.75 (linear, h = (n-1)q).
-        let corpus = Column::new("corpus".into(), ["a", "a", "a", "a", "a", "a", "b"]);
+        let corpora = ["a".to_string(), "b".to_string()];
+        let corpus = [0, 0, 0, 0, 0, 0, 1];
         let values = [(
             "x",
             [1.0, 2.0, 3.0, 4.0, 5.0, 10.0, 7.0]
@@ -262,7 +191,7 @@ mod tests {
                 .map(Some)
                 .collect(),
         )];
-        let table = quantiles(&corpus, &values).unwrap();
+        let table = quantiles(&corpora, &corpus, &values);
         let a = table[&Some("a".to_string())]["x"];
         let expected = [1.25, 2.25, 3.5, 4.75, 8.75];
         let found = [a.p5, a.p25, a.p50, a.p75, a.p95].map(|v| v.unwrap());
@@ -276,19 +205,31 @@ mod tests {
 
     #[test]
     fn a_recording_on_both_sides_is_a_leak() {
-        let labels = DataFrame::new_infer_height(vec![
-            Column::new("corpus".into(), ["a", "a", "a", "b"]),
-            Column::new("recording".into(), ["a/1", "a/1", "a/2", "b/1"]),
-            Column::new("split".into(), ["train", "test", "train", "test"]),
-            Column::new("folder".into(), ["train", "test", "train", "train"]),
-        ])
-        .unwrap();
-        let sides = sides(&labels).unwrap();
+        let labels = [
+            ["a", "a/1", "train", "train"],
+            ["a", "a/1", "test", "test"],
+            ["a", "a/2", "train", "train"],
+            ["b", "b/1", "test", "train"],
+        ];
+        let sides = sides(labels.into_iter());
         assert_eq!(sides.misfiled, 1);
         let leaks: Vec<&str> = sides.leaks.iter().map(|l| l.recording.as_str()).collect();
         assert_eq!(leaks, ["a/1", "b/1"]);
         assert_eq!(sides.leaks[0].sides, ["test", "train"]);
         let a_train = sides.counts[&("a".to_string(), "train".to_string())];
         assert_eq!((a_train.windows, a_train.recordings), (2, 2));
+    }
+
+    #[test]
+    fn quantiles_leave_out_missing_values_and_keep_polars_order_for_nan() {
+        // No values, one value, and missing ones left out.
+        assert_eq!(Quantiles::of(std::iter::empty()), Quantiles::default());
+        assert_eq!(Quantiles::of([None, Some(2.5)].into_iter()).p5, Some(2.5));
+        let q = Quantiles::of([Some(1.0), None, Some(3.0)].into_iter());
+        assert_eq!((q.p25, q.p50), (Some(1.5), Some(2.0)));
+        // A NaN sorts last (total order, as polars sorts): the low quantiles
+        // stay finite, the top one touches it and is reported as missing.
+        let q = Quantiles::of([Some(f64::NAN), Some(0.0), Some(1.0)].into_iter());
+        assert_eq!((q.p5, q.p50, q.p95), (Some(0.1), Some(1.0), None));
     }
 }

@@ -8,7 +8,9 @@
 use std::fs::File;
 use std::path::{Path, PathBuf};
 
-use arrow::array::{Array, FixedSizeListArray, Float32Array, Int16Array, RecordBatch, StringArray};
+use arrow::array::{
+    Array, FixedSizeListArray, Float32Array, Int16Array, Int32Array, RecordBatch, StringArray,
+};
 use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
 use parquet::arrow::ProjectionMask;
 use serde::{Deserialize, Serialize};
@@ -332,13 +334,7 @@ impl Split {
                 let labels = [column::CORPUS, column::RECORDING, column::ENVELOPE];
                 for_rows(path, group, &labels, &rows, |batch, i, row| {
                     let text = |name: &str| -> Result<String, ReaderError> {
-                        batch
-                            .column_by_name(name)
-                            .and_then(|c| c.as_any().downcast_ref::<StringArray>())
-                            .map(|c| c.value(i).to_string())
-                            .ok_or_else(|| {
-                                invalid(path, &format!("`{name}` is not a string column"))
-                            })
+                        Ok(strings(path, batch, name)?.value(i).to_string())
                     };
                     let envelope = list_values::<Float32Array>(path, batch, column::ENVELOPE, 6)?;
                     let mut env = [0f32; 6];
@@ -413,6 +409,13 @@ fn row_group_sizes(path: &Path) -> Result<Vec<usize>, ReaderError> {
         .collect())
 }
 
+/// `columns` of every row of the shard at `path`, in file order, as record
+/// batches: a projected read, so the other columns are never decoded (the
+/// statistics read the labels and envelopes of a whole build this way).
+pub fn read_columns(path: &Path, columns: &[&str]) -> Result<Vec<RecordBatch>, ReaderError> {
+    read_group(path, None, columns)
+}
+
 /// `columns` of row group `group` (all of it) as record batches.
 fn read_group(
     path: &Path,
@@ -443,18 +446,39 @@ fn read_group(
 fn read_corpus_column(path: &Path) -> Result<Vec<String>, ReaderError> {
     let mut out = Vec::new();
     for batch in read_group(path, None, &[column::CORPUS])? {
-        let column = batch
-            .column(0)
-            .as_any()
-            .downcast_ref::<StringArray>()
-            .ok_or_else(|| invalid(path, "`corpus` is not a string column"))?;
+        let column = strings(path, &batch, column::CORPUS)?;
         out.extend(column.iter().map(|v| v.unwrap_or_default().to_string()));
     }
     Ok(out)
 }
 
-/// The values of a FixedSizeList column of `width` items of type `A`.
-fn list_values<'a, A: Array + 'static>(
+/// String column `name` of a batch read from `path`.
+pub fn strings<'a>(
+    path: &Path,
+    batch: &'a RecordBatch,
+    name: &str,
+) -> Result<&'a StringArray, ReaderError> {
+    batch
+        .column_by_name(name)
+        .and_then(|c| c.as_any().downcast_ref::<StringArray>())
+        .ok_or_else(|| invalid(path, &format!("`{name}` is not a string column")))
+}
+
+/// Int32 column `name` of a batch read from `path`.
+pub fn int32s<'a>(
+    path: &Path,
+    batch: &'a RecordBatch,
+    name: &str,
+) -> Result<&'a Int32Array, ReaderError> {
+    batch
+        .column_by_name(name)
+        .and_then(|c| c.as_any().downcast_ref::<Int32Array>())
+        .ok_or_else(|| invalid(path, &format!("`{name}` is not an int32 column")))
+}
+
+/// The values of a FixedSizeList column of `width` items of type `A`, of a
+/// batch read from `path`.
+pub fn list_values<'a, A: Array + 'static>(
     path: &Path,
     batch: &'a RecordBatch,
     name: &str,
