@@ -189,7 +189,7 @@ fn report(
 ) -> anyhow::Result<()> {
     let build = &outcome.build;
     for skip in &build.total.skipped {
-        log::warn!("skipped {}: {}", skip.id, skip.reason);
+        log::warn!("skipped {} ({:?}): {}", skip.id, skip.reason, skip.detail);
     }
     if json {
         print_json(&serde_json::json!({

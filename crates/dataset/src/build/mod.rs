@@ -31,13 +31,14 @@ use crate::checksum::file_sha256;
 use crate::scan::{Row, Status};
 use crate::shard::config::BuildConfig;
 use crate::shard::manifest::ShardEntry;
-use crate::shard::manifest::{BuildJson, CorpusSummary, InputRecording, Inputs, Skipped};
+use crate::shard::manifest::{
+    BuildJson, CorpusSummary, InputRecording, Inputs, SkipReason, Skipped,
+};
 use crate::spec::CorpusSpec;
 use crate::split::SplitRow;
 use recording::RecordingReport;
 
-/// Version stamped in `build.json`.
-pub const BUILD_SCHEMA: &str = "gestadapt.build/1";
+pub use crate::shard::manifest::BUILD_SCHEMA;
 /// Version stamped in `part.json`.
 const PART_SCHEMA: &str = "gestadapt.part/1";
 
@@ -176,14 +177,15 @@ fn plan(scans: &[PathBuf], split: &Path, options: &BuildOptions) -> Result<Plan,
     let mut scan_skipped = Vec::new();
     for (id, row) in rows {
         if row.status == Status::Skipped {
-            let reason = row.reason.replace(
+            let detail = row.reason.replace(
                 &row.motion.display().to_string(),
                 &row.motion.file_name().unwrap_or_default().to_string_lossy(),
             );
             scan_skipped.push(Skipped {
                 id,
                 corpus: row.corpus,
-                reason,
+                reason: SkipReason::Scan,
+                detail,
             });
             continue;
         }
@@ -395,10 +397,11 @@ pub fn build(
                     input_bytes: bytes,
                     windows,
                 });
-                let result = result.map_err(|reason| Skipped {
+                let result = result.map_err(|(reason, detail)| Skipped {
                     id: row.id.clone(),
                     corpus: row.corpus.clone(),
                     reason,
+                    detail,
                 });
                 (i, result)
             })
@@ -628,12 +631,10 @@ fn summarise(
         }
     }
     for skip in &skipped {
-        corpora
-            .entry(skip.corpus.clone())
-            .or_default()
-            .skipped
-            .push(skip.clone());
-        total.skipped.push(skip.clone());
+        for summary in [corpora.entry(skip.corpus.clone()).or_default(), &mut total] {
+            summary.skipped.push(skip.clone());
+            *summary.skipped_by_reason.entry(skip.reason).or_default() += 1;
+        }
     }
     BuildJson {
         schema: BUILD_SCHEMA.into(),

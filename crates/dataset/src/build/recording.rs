@@ -17,7 +17,7 @@ use crate::features::Joints;
 use crate::load;
 use crate::scan::Row;
 use crate::shard::config::BuildConfig;
-use crate::shard::manifest::Funnel;
+use crate::shard::manifest::{Funnel, SkipReason};
 use crate::shard::writer::RowLabels;
 use crate::spec::layout::AudioSource;
 use crate::spec::CorpusSpec;
@@ -73,23 +73,28 @@ pub fn spill_path(dir: &Path, id: &str) -> PathBuf {
 
 /// Builds the spill of `job` under `spill_dir`, or reuses a finished one
 /// made from the same inputs and stamp (then the flag is true). An `Err` is
-/// the reason the recording is skipped, with file paths shortened to file
-/// names (reports hold no absolute paths).
+/// why the recording is skipped, with file paths in the detail shortened to
+/// file names (reports hold no absolute paths).
 pub fn build(
     job: &Job,
     spill_dir: &Path,
     config: &BuildConfig,
     stamp: &str,
-) -> Result<(RecordingReport, bool), String> {
+) -> Result<(RecordingReport, bool), (SkipReason, String)> {
     let row = job.row;
     let audio_path = row.audio.clone().unwrap_or_else(|| row.motion.clone());
-    let shorten = |message: String| shorten_paths(&message, &[&row.motion, &audio_path]);
-    let motion_sha256 =
-        file_sha256(&row.motion).map_err(|e| shorten(format!("{}: {e}", row.motion.display())))?;
+    let skip = |reason: SkipReason| {
+        let paths = [&row.motion, &audio_path];
+        move |message: String| (reason, shorten_paths(&message, &paths))
+    };
+    let unreadable = |path: &Path, e: std::io::Error| {
+        skip(SkipReason::Unreadable)(format!("{}: {e}", path.display()))
+    };
+    let motion_sha256 = file_sha256(&row.motion).map_err(|e| unreadable(&row.motion, e))?;
     let audio_sha256 = if audio_path == row.motion {
         motion_sha256.clone()
     } else {
-        file_sha256(&audio_path).map_err(|e| shorten(format!("{}: {e}", audio_path.display())))?
+        file_sha256(&audio_path).map_err(|e| unreadable(&audio_path, e))?
     };
     let path = spill_path(spill_dir, &row.id);
     if let Some(report) = read_report(&path) {
@@ -103,8 +108,8 @@ pub fn build(
         }
     }
 
-    let takes =
-        load::load_segments(&row.motion, job.spec, None).map_err(|e| shorten(e.to_string()))?;
+    let takes = load::load_segments(&row.motion, job.spec, None)
+        .map_err(|e| skip(SkipReason::Motion)(e.to_string()))?;
     let length = takes
         .iter()
         .map(|t| t.first_frame + t.frames.len())
@@ -122,7 +127,7 @@ pub fn build(
         }
         _ => audio::load_16k(&audio_path),
     }
-    .map_err(|e| shorten(e.to_string()))?
+    .map_err(|e| skip(SkipReason::Audio)(e.to_string()))?
     .samples;
 
     let mut report = RecordingReport {
@@ -137,7 +142,7 @@ pub fn build(
         funnel: Funnel::default(),
     };
     write_spill(&path, &timeline, &audio_16k, config, &mut report)
-        .map_err(|e| shorten(format!("{}: {e}", path.display())))?;
+        .map_err(|e| skip(SkipReason::Spill)(format!("{}: {e}", path.display())))?;
     Ok((report, false))
 }
 

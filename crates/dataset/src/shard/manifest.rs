@@ -10,6 +10,11 @@ use serde::{Deserialize, Serialize};
 
 use crate::shard::config::BuildConfig;
 
+/// The `schema` of the `build.json` this version writes and reads. Version 2
+/// gave each skipped recording a [`SkipReason`] and its detail, and each
+/// summary `skipped_by_reason`.
+pub const BUILD_SCHEMA: &str = "gestadapt.build/2";
+
 /// `build.json`: only what the inputs and config determine.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct BuildJson {
@@ -61,9 +66,17 @@ impl BuildJson {
             Ok(text) => text,
             Err(source) => return Err(ManifestError::Io { path, source }),
         };
-        serde_json::from_str(&text).map_err(|e| ManifestError::Invalid {
-            path,
-            message: e.to_string(),
+        serde_json::from_str(&text).map_err(|e| {
+            let schema = serde_json::from_str::<serde_json::Value>(&text)
+                .ok()
+                .and_then(|v| Some(v.get("schema")?.as_str()?.to_string()));
+            let message = match schema {
+                Some(schema) if schema != BUILD_SCHEMA => format!(
+                    "schema `{schema}`, but this gestadapt reads `{BUILD_SCHEMA}`: rebuild it with this version"
+                ),
+                _ => e.to_string(),
+            };
+            ManifestError::Invalid { path, message }
         })
     }
 }
@@ -78,6 +91,8 @@ pub struct CorpusSummary {
     pub test_windows: u64,
     pub funnel: Funnel,
     pub skipped: Vec<Skipped>,
+    /// How many of `skipped` each reason accounts for.
+    pub skipped_by_reason: BTreeMap<SkipReason, u64>,
 }
 
 /// A recording the build could not use, and why.
@@ -85,7 +100,25 @@ pub struct CorpusSummary {
 pub struct Skipped {
     pub id: String,
     pub corpus: String,
-    pub reason: String,
+    pub reason: SkipReason,
+    /// What went wrong, with file paths shortened to file names.
+    pub detail: String,
+}
+
+/// Why a recording was skipped: the step that could not use it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SkipReason {
+    /// The scan found it unusable (the detail is the scan table's reason).
+    Scan,
+    /// Its motion or audio file could not be read to checksum it.
+    Unreadable,
+    /// Its motion could not be loaded.
+    Motion,
+    /// Its audio could not be loaded.
+    Audio,
+    /// Its spill, the build's intermediate file, could not be written.
+    Spill,
 }
 
 /// A written shard, as `build.json` lists it.
@@ -146,5 +179,30 @@ impl Funnel {
         self.stationary += other.stationary;
         self.silence += other.silence;
         self.kept += other.kept;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_build_json_of_another_schema_says_so_and_what_to_do() {
+        let dir = tempfile::tempdir().unwrap();
+        // Version 1 kept a skipped recording's reason as text.
+        let old = r#"{"schema": "gestadapt.build/1", "total": {"skipped": [{"id": "a", "corpus": "beat", "reason": "a.bvh:3: bad"}]}}"#;
+        std::fs::write(dir.path().join("build.json"), old).unwrap();
+        let error = BuildJson::read(dir.path()).unwrap_err().to_string();
+        assert!(
+            error.ends_with(
+                "build.json: schema `gestadapt.build/1`, but this gestadapt reads `gestadapt.build/2`: rebuild it with this version"
+            ),
+            "{error}"
+        );
+        // A damaged file of this schema gets serde's message.
+        let damaged = format!(r#"{{"schema": "{BUILD_SCHEMA}"}}"#);
+        std::fs::write(dir.path().join("build.json"), damaged).unwrap();
+        let error = BuildJson::read(dir.path()).unwrap_err().to_string();
+        assert!(error.contains("missing field"), "{error}");
     }
 }
