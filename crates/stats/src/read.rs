@@ -4,7 +4,7 @@
 //! streaming pass, shard by shard in bounded batches, for the integrity
 //! checks and the PCA sample.
 
-use std::collections::HashMap;
+use std::collections::{BTreeSet, HashMap};
 use std::fs::File;
 use std::path::{Path, PathBuf};
 
@@ -120,8 +120,8 @@ struct ShardColumns {
     recording: Vec<String>,
     split: Vec<String>,
     start_frame: Vec<i32>,
-    envelope: Vec<f32>,
-    body_envelope: Vec<f32>,
+    envelope: Vec<[f32; 6]>,
+    body_envelope: Vec<[f32; 6]>,
     wrists: Vec<f32>,
 }
 
@@ -136,14 +136,12 @@ pub fn windows(
         .par_iter()
         .map(|(path, _)| shard_columns(path, projection))
         .collect::<Result<_, ReaderError>>()?;
-    let rows = |c: &ShardColumns| c.corpus.len();
-    let folder: Vec<String> = shards
-        .iter()
-        .zip(&read)
-        .flat_map(|((_, folder), c)| std::iter::repeat_n(folder.clone(), rows(c)))
-        .collect();
+    // The folder is a shard's, so its codes are made per shard.
+    let (folders, shard_folder) = codes(shards.iter().map(|(_, f)| f.clone()).collect());
+    let mut folder = Vec::new();
     let mut all = ShardColumns::default();
-    for c in read {
+    for (c, &f) in read.into_iter().zip(&shard_folder) {
+        folder.extend(std::iter::repeat_n(f, c.corpus.len()));
         all.corpus.extend(c.corpus);
         all.recording.extend(c.recording);
         all.split.extend(c.split);
@@ -155,7 +153,6 @@ pub fn windows(
     let (corpora, corpus) = codes(all.corpus);
     let (recordings, recording) = codes(all.recording);
     let (splits, split) = codes(all.split);
-    let (folders, folder) = codes(folder);
     Ok(Windows {
         corpus: corpus.into_iter().map(|c| c as u16).collect(),
         corpora,
@@ -167,8 +164,8 @@ pub fn windows(
         folders,
         start_frame: all.start_frame,
         wrists: all.wrists,
-        envelope: sixes(all.envelope),
-        body_envelope: sixes(all.body_envelope),
+        envelope: all.envelope,
+        body_envelope: all.body_envelope,
     })
 }
 
@@ -204,8 +201,9 @@ fn shard_columns(path: &Path, projection: Projection) -> Result<ShardColumns, Re
         let floats = |name, width| -> Result<&[f32], ReaderError> {
             Ok(reader::list_values::<Float32Array>(path, &batch, name, width)?.values())
         };
-        out.envelope.extend(floats(column::ENVELOPE, 6)?);
-        out.body_envelope.extend(floats(column::BODY_ENVELOPE, 6)?);
+        out.envelope.extend(sixes(floats(column::ENVELOPE, 6)?));
+        out.body_envelope
+            .extend(sixes(floats(column::BODY_ENVELOPE, 6)?));
         if wrists {
             out.wrists.extend(floats(column::WRISTS, STORED * 6)?);
         }
@@ -213,18 +211,20 @@ fn shard_columns(path: &Path, projection: Projection) -> Result<ShardColumns, Re
     Ok(out)
 }
 
-fn sixes(values: Vec<f32>) -> Vec<[f32; 6]> {
+fn sixes(values: &[f32]) -> impl Iterator<Item = [f32; 6]> + '_ {
     values
         .chunks_exact(6)
         .map(|c| c.try_into().expect("chunks of six"))
-        .collect()
 }
 
 /// Sorted distinct values and each value's index among them.
 fn codes(values: Vec<String>) -> (Vec<String>, Vec<u32>) {
-    let mut distinct = values.clone();
-    distinct.sort();
-    distinct.dedup();
+    let distinct: Vec<String> = values
+        .iter()
+        .collect::<BTreeSet<_>>()
+        .into_iter()
+        .cloned()
+        .collect();
     let index: HashMap<&str, u32> = distinct
         .iter()
         .enumerate()

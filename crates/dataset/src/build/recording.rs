@@ -83,12 +83,11 @@ pub fn build(
 ) -> Result<(RecordingReport, bool), (SkipReason, String)> {
     let row = job.row;
     let audio_path = row.audio.clone().unwrap_or_else(|| row.motion.clone());
-    let skip = |reason: SkipReason| {
-        let paths = [&row.motion, &audio_path];
-        move |message: String| (reason, shorten_paths(&message, &paths))
+    let skip = |reason: SkipReason, message: String| {
+        (reason, shorten_paths(&message, &[&row.motion, &audio_path]))
     };
     let unreadable = |path: &Path, e: std::io::Error| {
-        skip(SkipReason::Unreadable)(format!("{}: {e}", path.display()))
+        skip(SkipReason::Unreadable, format!("{}: {e}", path.display()))
     };
     let motion_sha256 = file_sha256(&row.motion).map_err(|e| unreadable(&row.motion, e))?;
     let audio_sha256 = if audio_path == row.motion {
@@ -109,7 +108,7 @@ pub fn build(
     }
 
     let takes = load::load_segments(&row.motion, job.spec, None)
-        .map_err(|e| skip(SkipReason::Motion)(e.to_string()))?;
+        .map_err(|e| skip(SkipReason::Motion, e.to_string()))?;
     let length = takes
         .iter()
         .map(|t| t.first_frame + t.frames.len())
@@ -127,7 +126,7 @@ pub fn build(
         }
         _ => audio::load_16k(&audio_path),
     }
-    .map_err(|e| skip(SkipReason::Audio)(e.to_string()))?
+    .map_err(|e| skip(SkipReason::Audio, e.to_string()))?
     .samples;
 
     let mut report = RecordingReport {
@@ -142,7 +141,7 @@ pub fn build(
         funnel: Funnel::default(),
     };
     write_spill(&path, &timeline, &audio_16k, config, &mut report)
-        .map_err(|e| skip(SkipReason::Spill)(format!("{}: {e}", path.display())))?;
+        .map_err(|e| skip(SkipReason::Spill, format!("{}: {e}", path.display())))?;
     Ok((report, false))
 }
 
