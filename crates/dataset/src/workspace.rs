@@ -24,7 +24,8 @@ pub enum WorkspaceError {
     },
 }
 
-const NAMES: [&str; 6] = ["lx", "ux", "ly", "uy", "lz", "uz"];
+/// The six bounds' names, in their stored order (an envelope's too).
+pub const BOUND_NAMES: [&str; 6] = ["lx", "ux", "ly", "uy", "lz", "uz"];
 
 /// A checked normalised box: six finite bounds (lx, ux, ly, uy, lz, uz) in
 /// arm lengths, each lower bound at most its upper bound (a flat box is a
@@ -86,7 +87,7 @@ fn parse(text: &str) -> Result<[f64; 6], WorkspaceError> {
 /// Checks that every bound is finite and each lower bound is at most its
 /// upper bound.
 fn check(normalised: &[f64; 6]) -> Result<(), WorkspaceError> {
-    for (name, &value) in NAMES.iter().zip(normalised) {
+    for (name, &value) in BOUND_NAMES.iter().zip(normalised) {
         if !value.is_finite() {
             return Err(WorkspaceError::NonFinite { name, value });
         }
@@ -95,9 +96,9 @@ fn check(normalised: &[f64; 6]) -> Result<(), WorkspaceError> {
         let (lower, upper) = (normalised[2 * axis], normalised[2 * axis + 1]);
         if lower > upper {
             return Err(WorkspaceError::Empty {
-                lower_name: NAMES[2 * axis],
+                lower_name: BOUND_NAMES[2 * axis],
                 lower,
-                upper_name: NAMES[2 * axis + 1],
+                upper_name: BOUND_NAMES[2 * axis + 1],
                 upper,
             });
         }

@@ -387,10 +387,11 @@ fn temp_sibling(path: &Path) -> Result<NamedTempFile, PlotError> {
     if path.file_name().is_none() {
         return Err(invalid(path, "the path has no file name".into()));
     }
-    atomic::temp_beside_with_suffix(path, ".png").map_err(|source| PlotError::Io {
+    // A PNG that cannot be started is a failed drawing, as one that cannot
+    // be encoded is; only the final rename is an I/O error of its own.
+    atomic::temp_beside_with_suffix(path, ".png").map_err(|e| PlotError::Draw {
         path: path.to_path_buf(),
-        action: "creating a temporary file beside it",
-        source,
+        message: format!("creating a temporary file beside it: {e}"),
     })
 }
 

@@ -102,7 +102,7 @@ impl Windows {
 }
 
 /// The envelope bounds' names, in their stored order.
-pub const ENVELOPE_NAMES: [&str; 6] = ["lx", "ux", "ly", "uy", "lz", "uz"];
+pub const ENVELOPE_NAMES: [&str; 6] = gestadapt_dataset::workspace::BOUND_NAMES;
 
 /// Which columns beside the labels [`windows`] reads.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

@@ -52,6 +52,7 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 
 use gestadapt_dataset::skeleton::{JOINT_COUNT, JOINT_NAMES};
+use gestadapt_dataset::workspace::NormalisedBox;
 
 mod draw;
 mod gif_file;
@@ -452,8 +453,6 @@ fn check_fps(what: &str, fps: f64) -> Result<(), RenderError> {
     Ok(())
 }
 
-const BOUND_NAMES: [&str; 6] = ["lx", "ux", "ly", "uy", "lz", "uz"];
-
 fn check_clips(clips: &[Clip]) -> Result<(), RenderError> {
     if clips.is_empty() {
         return Err(invalid("clips", "no clips to draw".into()));
@@ -476,28 +475,8 @@ fn check_clips(clips: &[Clip]) -> Result<(), RenderError> {
                 }
             }
         }
-        if let Some(b) = &clip.workspace {
-            for (name, v) in BOUND_NAMES.iter().zip(b) {
-                if !v.is_finite() {
-                    return Err(invalid(
-                        what(),
-                        format!("workspace bound {name} is {v} (not finite)"),
-                    ));
-                }
-            }
-            for axis in 0..3 {
-                let (lo, hi) = (b[2 * axis], b[2 * axis + 1]);
-                if lo > hi {
-                    return Err(invalid(
-                        what(),
-                        format!(
-                            "workspace is empty: {} {lo} > {} {hi}",
-                            BOUND_NAMES[2 * axis],
-                            BOUND_NAMES[2 * axis + 1]
-                        ),
-                    ));
-                }
-            }
+        if let Some(b) = clip.workspace {
+            NormalisedBox::new(b).map_err(|e| invalid(what(), e.to_string()))?;
         }
     }
     Ok(())
