@@ -8,7 +8,7 @@
 //!   timing. Nothing from the licensed samples is copied into the crate.
 //! * gestadapt, min and median of 5 runs, in MB/s (10^6 bytes of BVH text per
 //!   second) and source frames/s:
-//!   - `full`: `load::load` with the `beat` spec, then `Take::features`
+//!   - `full`: `source::load` with the `beat` spec, then `Take::features`
 //!     (text → FK → 15 Hz unified joints → 123-D);
 //!   - `parse`: `BvhReader::open` + `read_frame` until the end;
 //!   - `parse+fk`: the same, plus `LocalPose::set_from_channels` and
@@ -46,7 +46,7 @@ use std::process::{Command, Stdio};
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
-use gestadapt_dataset::load;
+use gestadapt_dataset::source;
 use gestadapt_dataset::spec::CorpusSpec;
 use gestadapt_formats::bvh::{BvhReader, LocalPose, PoseScratch};
 use serde_json::{json, Value};
@@ -112,7 +112,7 @@ fn main() -> Result<()> {
         take_bytes,
         RUNS,
         || {
-            let loaded = load::load(&take, &spec, None)?;
+            let loaded = source::load(&take, &spec, None)?;
             let features = loaded.features()?;
             warnings.clone_from(&loaded.warnings);
             black_box(&features);

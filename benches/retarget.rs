@@ -15,9 +15,9 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Instant;
 
-use gestadapt_dataset::load::load_segments;
 use gestadapt_dataset::motion_file::MotionFile;
 use gestadapt_dataset::skeleton::ARM_LENGTH_M;
+use gestadapt_dataset::source::load_segments;
 use gestadapt_dataset::spec::CorpusSpec;
 use gestadapt_robots::profile::{Profile, RawProfile};
 use gestadapt_robots::solve::{poses, Retargeter};

@@ -2,7 +2,7 @@
 
 use clap::Args;
 use gestadapt_dataset::check::check_representation;
-use gestadapt_dataset::load::{load_segments, LoadError};
+use gestadapt_dataset::source::{load_segments, LoadError};
 
 use super::{print_json, SourceArgs};
 

@@ -4,9 +4,9 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use clap::Args;
-use gestadapt_dataset::load::load_segments;
 use gestadapt_dataset::motion_file::MotionFile;
 use gestadapt_dataset::resample::TARGET_FPS;
+use gestadapt_dataset::source::load_segments;
 
 use super::{print_json, spec_json, SourceArgs};
 

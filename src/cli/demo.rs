@@ -539,7 +539,7 @@ fn retarget_take(beat_scan: &Path, dir: &Path) -> anyhow::Result<()> {
         .find(|r| r.status == Status::Ok)
         .with_context(|| format!("{}: no take to retarget", beat_scan.display()))?;
     let spec = CorpusSpec::find("beat")?;
-    let takes = gestadapt_dataset::load::load_segments(&row.motion, &spec, None)?;
+    let takes = gestadapt_dataset::source::load_segments(&row.motion, &spec, None)?;
     let features = takes[0].features()?;
     let mut motion = MotionFile {
         fps: gestadapt_dataset::resample::TARGET_FPS,

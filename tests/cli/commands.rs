@@ -160,8 +160,9 @@ fn exit_codes_follow_the_design() {
     assert_eq!(missing.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&missing.stderr).contains("/nonexistent/take.bvh"));
     assert_eq!(gestadapt(&["--help"]).status.code(), Some(0));
-    // Only BVH corpora are guessed; other files need --corpus (usage, 2).
-    assert_eq!(gestadapt(&["inspect", "clip.pkl"]).status.code(), Some(2));
+    // A missing file of another format is a failure too; a file of an
+    // extension no built-in corpus has is usage (pass --corpus, 2).
+    assert_eq!(gestadapt(&["inspect", "clip.pkl"]).status.code(), Some(1));
     assert_eq!(
         gestadapt(&[
             "inspect",
@@ -175,10 +176,27 @@ fn exit_codes_follow_the_design() {
         .code(),
         Some(2)
     );
-    // A missing SMPL-X model says how to get one, once.
     let dir = tempfile::tempdir().unwrap();
     let clip = dir.path().join("clip.pkl");
     std::fs::write(&clip, b"\x80\x02}q\x00.").unwrap();
+    let notes = dir.path().join("notes.txt");
+    std::fs::write(&notes, "not a recording").unwrap();
+    let unfit = gestadapt(&["inspect", notes.to_str().unwrap()]);
+    assert_eq!(unfit.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&unfit.stderr);
+    assert!(
+        stderr.contains("no built-in corpus fits this file; pass --corpus"),
+        "{stderr}"
+    );
+    // A pickle that both SMPL-X pickle corpora refuse alike: that reason.
+    let empty = gestadapt(&["inspect", clip.to_str().unwrap()]);
+    assert_eq!(empty.status.code(), Some(1));
+    let stderr = String::from_utf8_lossy(&empty.stderr);
+    assert!(
+        stderr.contains("clip.pkl") && stderr.contains("lacks the array `global_orient`"),
+        "{stderr}"
+    );
+    // A missing SMPL-X model says how to get one, once.
     let output = gestadapt(&[
         "convert",
         clip.to_str().unwrap(),

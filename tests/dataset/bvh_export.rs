@@ -3,8 +3,8 @@
 //! `scripts/bvh_fk_oracle.py`.
 
 use gestadapt_dataset::features::{decode, Joints};
-use gestadapt_dataset::load::load;
 use gestadapt_dataset::skeleton::{JOINT_COUNT, JOINT_NAMES};
+use gestadapt_dataset::source::load;
 use gestadapt_dataset::spec::CorpusSpec;
 use gestadapt_dataset::unified_bvh::{bvh_joint_of, write, CM_PER_M, LINK_JOINTS};
 

@@ -7,5 +7,6 @@ pub mod samples;
 pub mod scan_split;
 pub mod schemas;
 pub mod smplx_corpora;
+pub mod sources;
 pub mod ted;
 pub mod trinity;

@@ -5,8 +5,8 @@ use gestadapt_dataset::check::check_representation;
 use gestadapt_dataset::features::{
     bone_directions, decode, encode, palm_frame, Joints, FEATURE_DIM,
 };
-use gestadapt_dataset::load::load;
 use gestadapt_dataset::skeleton::{Side, JOINT_COUNT, PARENTS};
+use gestadapt_dataset::source::load;
 use gestadapt_dataset::spec::CorpusSpec;
 use nalgebra::{Matrix3, Vector3};
 

@@ -2,7 +2,7 @@
 
 use std::path::Path;
 
-use gestadapt_dataset::load::load;
+use gestadapt_dataset::source::load;
 use gestadapt_dataset::spec::CorpusSpec;
 use gestadapt_formats::bvh::{BvhReader, Header, LocalPose, PoseScratch};
 use nalgebra::Vector3;

@@ -6,8 +6,8 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use gestadapt_dataset::features::encode;
-use gestadapt_dataset::load::load;
 use gestadapt_dataset::smplx::write_synthetic_model;
+use gestadapt_dataset::source::load;
 use gestadapt_dataset::spec::CorpusSpec;
 use gestadapt_formats::array::{Array, ArrayData};
 use gestadapt_formats::npz::{read_npz, write_npz, Compression};

@@ -4,8 +4,8 @@
 use std::path::Path;
 use std::process::Command;
 
-use gestadapt_dataset::load::{load, load_segments, LoadError};
 use gestadapt_dataset::motion_file::MotionFile;
+use gestadapt_dataset::source::{load, load_segments, LoadError};
 use gestadapt_dataset::spec::CorpusSpec;
 use gestadapt_formats::array::{Array, ArrayData};
 use gestadapt_formats::npz::{write_npz, Compression};

@@ -5,7 +5,7 @@
 use std::path::Path;
 
 use gestadapt_dataset::inspect::inspect;
-use gestadapt_dataset::load::load;
+use gestadapt_dataset::source::load;
 use gestadapt_dataset::spec::CorpusSpec;
 
 use crate::common::shared;

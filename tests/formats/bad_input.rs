@@ -3,7 +3,7 @@
 
 use std::path::{Path, PathBuf};
 
-use gestadapt_dataset::load::load;
+use gestadapt_dataset::source::load;
 use gestadapt_dataset::spec::CorpusSpec;
 
 use crate::synthetic::{human, write_bvh};

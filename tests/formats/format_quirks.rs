@@ -8,8 +8,8 @@ use std::fs::File;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-use gestadapt_dataset::load::load;
 use gestadapt_dataset::smplx::write_synthetic_model;
+use gestadapt_dataset::source::load;
 use gestadapt_dataset::spec::CorpusSpec;
 use gestadapt_formats::array::{Array, ArrayData};
 use gestadapt_formats::bvh::BvhReader;
@@ -225,7 +225,7 @@ fn inspect_shows_the_string_members_and_warns_when_the_gender_disagrees() {
     let refs: Vec<(&str, &Array)> = entries.iter().map(|(n, a)| (n.as_str(), a)).collect();
     write_npz(&renamed, &refs, Compression::Stored).unwrap();
     assert_eq!(
-        gestadapt_dataset::load::smplx::model_gender(&renamed).as_deref(),
+        gestadapt_dataset::smplx::model_gender(&renamed).as_deref(),
         Some("female")
     );
 }

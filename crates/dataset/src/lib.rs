@@ -2,9 +2,10 @@
 //! shards' consumers read them by.
 //!
 //! Data flows one way. A format reader (`gestadapt_formats`) yields source
-//! frames; [`load`] resamples them to 15 Hz ([`resample`]) and maps them onto
-//! the unified skeleton ([`skeleton`], [`unify`]) as a corpus spec says
-//! ([`spec`], [`smplx`] for the SMPL-X corpora); [`features`] encodes them into
+//! frames; a [`source`] opens one recording as its corpus's format reads it,
+//! summarises it, and resamples it to 15 Hz ([`resample`]) mapped onto the
+//! unified skeleton ([`skeleton`], [`unify`]) as a corpus spec says
+//! ([`spec`], [`smplx`] for the SMPL-X body model); [`features`] encodes them into
 //! the 123-D representation, which [`motion_file`] stores, [`check`] measures
 //! and [`unified_bvh`] writes as BVH. [`inspect`], [`scan`] and [`split`] list
 //! and split the releases; [`build`] cuts windows into shards, with the speech
@@ -20,7 +21,6 @@ pub mod check;
 pub mod checksum;
 pub mod features;
 pub mod inspect;
-pub mod load;
 pub mod metrics;
 pub mod motion_file;
 pub mod parquet_file;
@@ -30,6 +30,7 @@ pub mod scan;
 pub mod shard;
 pub mod skeleton;
 pub mod smplx;
+pub mod source;
 pub mod spec;
 pub mod split;
 pub mod table;

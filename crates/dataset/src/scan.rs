@@ -4,8 +4,8 @@
 //! part of a recording, so nothing is dropped silently.
 //!
 //! The spec's `[layout]` says which files are recordings and where their
-//! audio is. Each recording is read as far as `inspect` reads it (headers and
-//! frame counts, no conversion), so a file that will not load is found here,
+//! audio is. Each recording is read as far as its [`Source`] summary reads
+//! it (headers and frame counts, no conversion), so a file that will not load is found here,
 //! listed as skipped with the reason, and the rest of the scan goes on. A
 //! recording with no audio, or audio that covers too little of its motion,
 //! is skipped too.
@@ -18,7 +18,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::audio;
-use crate::inspect;
+use crate::source::Source;
 use crate::spec::layout::{AudioSource, Fields, Layout, OfficialLabel, OfficialSplit};
 use crate::spec::CorpusSpec;
 use crate::table::TableError;
@@ -299,11 +299,12 @@ fn recording(
         AudioSource::Embedded(_) => (None, String::new()),
     };
 
-    match inspect::inspect(&motion, Some(spec), None) {
+    match Source::open(&motion, spec, None).and_then(|mut source| source.summary()) {
         Ok(found) => {
-            row.fps = Some(found.fps.effective);
-            row.frames = Some(found.frames);
-            row.duration_s = Some(found.duration_s);
+            let fps = found.frame_rate.effective;
+            row.fps = Some(fps);
+            row.frames = Some(found.source_frames);
+            row.duration_s = Some(found.source_frames as f64 / fps);
             row.segments = Some(found.segments);
             warnings.extend(found.warnings);
             if !found.joints_missing.is_empty() {

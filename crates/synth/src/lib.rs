@@ -349,8 +349,8 @@ pub fn synthesise_bvh_corpora(out: &Path, config: &SynthConfig) -> Result<SynthR
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
-    use gestadapt_dataset::load::{self, LoadError};
     use gestadapt_dataset::skeleton::{LEFT_WRIST, RIGHT_WRIST};
+    use gestadapt_dataset::source::{self, LoadError};
     use gestadapt_dataset::spec::CorpusSpec;
 
     /// Every file under `dir` with its bytes, sorted by relative path.
@@ -411,7 +411,7 @@ pub(crate) mod tests {
             let (mut left, mut right, mut still, mut steps) = (0f64, 0f64, 0usize, 0usize);
             for take in &corpus.takes {
                 assert!(take.motion.starts_with(&corpus.root));
-                let loaded = load::load(&take.motion, &spec, None).unwrap();
+                let loaded = source::load(&take.motion, &spec, None).unwrap();
                 assert_eq!(
                     loaded.frame_rate.effective,
                     take.fps,
@@ -484,7 +484,7 @@ pub(crate) mod tests {
         assert_eq!(report.corrupt.len(), 1);
         let corrupt = &report.corrupt[0];
         let spec = CorpusSpec::find(&corrupt.corpus).unwrap();
-        let err = load::load(&corrupt.path, &spec, None).unwrap_err();
+        let err = source::load(&corrupt.path, &spec, None).unwrap_err();
         assert!(matches!(err, LoadError::Bvh(_)), "{err}");
         let message = err.to_string();
         assert!(
@@ -515,8 +515,8 @@ pub(crate) mod tests {
             std::fs::read(&mirror.audio).unwrap()
         );
         let spec = CorpusSpec::find("zeggs").unwrap();
-        let a = load::load(&original.motion, &spec, None).unwrap();
-        let b = load::load(&mirror.motion, &spec, None).unwrap();
+        let a = source::load(&original.motion, &spec, None).unwrap();
+        let b = source::load(&mirror.motion, &spec, None).unwrap();
         for (fa, fb) in a.frames.iter().zip(&b.frames) {
             // Heights do not change under a left-right mirror.
             assert!((fa[LEFT_WRIST][1] - fb[RIGHT_WRIST][1]).abs() < 1e-3);

@@ -699,8 +699,8 @@ pub fn synthesise_smplx_corpora(
 mod tests {
     use super::*;
     use crate::tests::{all_files, wrist_range};
-    use gestadapt_dataset::load;
     use gestadapt_dataset::skeleton::{LEFT_WRIST as U_LEFT_WRIST, RIGHT_WRIST as U_RIGHT_WRIST};
+    use gestadapt_dataset::source;
     use gestadapt_dataset::spec::CorpusSpec;
 
     fn spec_with_model(name: &str, model: &Path) -> CorpusSpec {
@@ -747,7 +747,7 @@ mod tests {
                     .unwrap()
                     .display()
                     .to_string();
-                let segments = load::load_segments(&take.motion, &spec, None).unwrap();
+                let segments = source::load_segments(&take.motion, &spec, None).unwrap();
                 let gap = ted && segments.len() == 2;
                 gapped += usize::from(gap);
                 assert!(

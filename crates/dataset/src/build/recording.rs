@@ -14,11 +14,11 @@ use crate::build::spill::{self, SpillWriter};
 use crate::build::window::cut;
 use crate::checksum::file_sha256;
 use crate::features::Joints;
-use crate::load;
 use crate::scan::Row;
 use crate::shard::config::BuildConfig;
 use crate::shard::manifest::{Funnel, SkipReason};
 use crate::shard::writer::RowLabels;
+use crate::source;
 use crate::spec::layout::AudioSource;
 use crate::spec::CorpusSpec;
 
@@ -107,7 +107,7 @@ pub fn build(
         }
     }
 
-    let takes = load::load_segments(&row.motion, job.spec, None)
+    let takes = source::load_segments(&row.motion, job.spec, None)
         .map_err(|e| skip(SkipReason::Motion, e.to_string()))?;
     let length = takes
         .iter()

@@ -9,16 +9,16 @@
 //! axis-angle components).
 
 use std::collections::BTreeMap;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use nalgebra::{UnitQuaternion, Vector3};
 
-use super::{LoadError, Take};
+use super::{LoadError, Summary, Take};
 use crate::resample::{FrameRate, Schedule};
 use crate::skeleton::Side;
 use crate::smplx::{
-    full_pose_from_vector, FullPose, HandMean, PoseParts, SmplxModel, HAND_POSE_DIM, JOINT_COUNT,
-    JOINT_NAMES,
+    full_pose_from_vector, model_gender, normalise_gender, FullPose, HandMean, PoseParts,
+    SmplxModel, HAND_POSE_DIM, JOINT_COUNT, JOINT_NAMES,
 };
 use crate::spec::{CorpusSpec, Format, PoseSource, SmplxSpec};
 use crate::unify::JointMap;
@@ -32,18 +32,18 @@ struct Frame {
 }
 
 /// The named arrays of a parameter file, and its short text members.
-struct Arrays<'a> {
-    path: &'a Path,
+struct Arrays {
+    path: PathBuf,
     arrays: BTreeMap<String, Array>,
     /// String members (BEAT2's `model` and `gender`, SHOW's
     /// `speaker_name`), each element's text joined by `, `.
     text: BTreeMap<String, String>,
 }
 
-impl Arrays<'_> {
+impl Arrays {
     fn invalid(&self, message: String) -> LoadError {
         LoadError::Invalid {
-            path: self.path.to_path_buf(),
+            path: self.path.clone(),
             message,
         }
     }
@@ -111,11 +111,14 @@ fn wanted_members(smplx: &SmplxSpec) -> Vec<&str> {
 const MAX_TEXT_ELEMENTS: usize = 16;
 const MAX_TEXT_CHARS: usize = 256;
 
-fn read_arrays<'a>(path: &'a Path, spec: &CorpusSpec) -> Result<Arrays<'a>, LoadError> {
-    let smplx = spec
-        .smplx
+fn smplx_spec(spec: &CorpusSpec) -> &SmplxSpec {
+    spec.smplx
         .as_ref()
-        .expect("spec validation gives every SMPL-X format an [smplx] section");
+        .expect("spec validation gives every SMPL-X format an [smplx] section")
+}
+
+fn read_arrays(path: &Path, spec: &CorpusSpec) -> Result<Arrays, LoadError> {
+    let smplx = smplx_spec(spec);
     let mut arrays = BTreeMap::new();
     let mut text = BTreeMap::new();
     match spec.format {
@@ -158,7 +161,11 @@ fn read_arrays<'a>(path: &'a Path, spec: &CorpusSpec) -> Result<Arrays<'a>, Load
             }
         }
     }
-    Ok(Arrays { path, arrays, text })
+    Ok(Arrays {
+        path: path.to_path_buf(),
+        arrays,
+        text,
+    })
 }
 
 /// A hand's 45 axis-angle values from the file's `width` values.
@@ -283,19 +290,6 @@ fn body_key(arrays: &Arrays) -> &'static str {
     }
 }
 
-/// What a parameter file holds, read without the body model.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Summary {
-    pub frames: usize,
-    pub frame_rate: FrameRate,
-    /// Values per hand and frame (separate-array layout only).
-    pub hand_values: Option<usize>,
-    /// The file's short string members by name (BEAT2: `model`,
-    /// `gender`), each element's text joined by `, `.
-    pub text: BTreeMap<String, String>,
-    pub warnings: Vec<String>,
-}
-
 /// The frame rate: `fps`, else the file's own (BEAT2's `mocap_frame_rate`;
 /// SHOW and Streamer pickles have none), else the corpus default.
 fn frame_rate(arrays: &Arrays, spec: &CorpusSpec, fps: Option<f64>) -> FrameRate {
@@ -305,41 +299,6 @@ fn frame_rate(arrays: &Arrays, spec: &CorpusSpec, fps: Option<f64>) -> FrameRate
         .and_then(|a| a.to_f64()?.first().copied())
         .filter(|v| v.is_finite() && *v > 0.0);
     FrameRate::resolve(fps, file_fps, spec.default_fps)
-}
-
-/// The body-model gender an SMPL-X model file is for: its own `gender`
-/// member when it has one, else its name, as the official files are named
-/// (`SMPLX_NEUTRAL.npz`, `SMPLX_MALE_shape2019_exp2020.npz`,
-/// `SMPLX_FEMALE.npz`, which `smplx.create` picks by gender). `None` when
-/// neither tells.
-pub fn model_gender(model: &Path) -> Option<String> {
-    let own = NpzReader::open(model).ok().and_then(|mut npz| {
-        let array = npz.read("gender").ok()?;
-        normalise_gender(array.strings()?.first()?)
-    });
-    own.or_else(|| {
-        let name = model.file_name()?.to_string_lossy().to_ascii_lowercase();
-        // FEMALE contains MALE: test it first.
-        ["female", "male", "neutral"]
-            .into_iter()
-            .find(|g| name.contains(g))
-            .map(str::to_string)
-    })
-}
-
-/// `neutral`, `male` or `female` from a gender as files spell it
-/// (`Neutral`, `b'male'`, `f`); `None` for anything else.
-fn normalise_gender(text: &str) -> Option<String> {
-    let text = text.trim().to_ascii_lowercase();
-    Some(
-        match text.as_str() {
-            "neutral" | "n" => "neutral",
-            "male" | "m" => "male",
-            "female" | "f" => "female",
-            _ => return None,
-        }
-        .to_string(),
-    )
 }
 
 /// A warning when the file's `gender` member names another body model than
@@ -359,45 +318,6 @@ fn gender_warning(arrays: &Arrays, model: &Path) -> Option<String> {
     })
 }
 
-fn summary_of(arrays: &Arrays, spec: &CorpusSpec, fps: Option<f64>) -> Result<Summary, LoadError> {
-    let smplx = spec
-        .smplx
-        .as_ref()
-        .expect("spec validation gives every SMPL-X format an [smplx] section");
-    let (frames, hand_values) = match &smplx.pose {
-        PoseSource::Vector { key, .. } => (arrays.rows(key, Some(3 * JOINT_COUNT))?.0, None),
-        PoseSource::Separate => {
-            let frames = arrays.rows("global_orient", Some(3))?.0;
-            (frames, Some(arrays.rows("left_hand_pose", None)?.1))
-        }
-    };
-    let frame_rate = frame_rate(arrays, spec, fps);
-    let mut warnings: Vec<String> = frame_rate.disagreement().into_iter().collect();
-    if let (Some(found), Some(expected)) = (hand_values, smplx.hand_values) {
-        if found != expected {
-            warnings.push(format!(
-                "hands have {found} values per frame, corpus `{}` ships {expected}; reading them as {}",
-                spec.name,
-                if found == HAND_POSE_DIM { "axis-angle" } else { "PCA coefficients" }
-            ));
-        }
-    }
-    warnings.extend(gender_warning(arrays, &smplx.model));
-    Ok(Summary {
-        frames,
-        frame_rate,
-        hand_values,
-        text: arrays.text.clone(),
-        warnings,
-    })
-}
-
-/// Describes a parameter file without the body model (for `inspect`).
-pub fn summarise(path: &Path, spec: &CorpusSpec, fps: Option<f64>) -> Result<Summary, LoadError> {
-    let arrays = read_arrays(path, spec)?;
-    summary_of(&arrays, spec, fps)
-}
-
 /// Between two frames: joint rotations slerped, translations lerped.
 fn interpolate(a: &Frame, b: &Frame, w: f64) -> Frame {
     let mut pose = a.pose;
@@ -410,56 +330,114 @@ fn interpolate(a: &Frame, b: &Frame, w: f64) -> Frame {
     Frame { pose, transl_m }
 }
 
-/// Loads an SMPL-X parameter file with the model `spec` names.
-pub(super) fn load(path: &Path, spec: &CorpusSpec, fps: Option<f64>) -> Result<Take, LoadError> {
-    let smplx = spec
-        .smplx
-        .as_ref()
-        .expect("spec validation gives every SMPL-X format an [smplx] section");
-    let arrays = read_arrays(path, spec)?;
-    let model = smplx.body_model().map_err(|source| LoadError::Model {
-        corpus: spec.name.clone(),
-        source: Box::new(source),
-    })?;
-    // (S,), (1, S) or (T, S): the first row is the subject's shape.
-    let (_, width, betas) = arrays.rows(&smplx.betas_key, None)?;
-    let rest = model.rest_joints(&betas[..width.min(betas.len())]);
-    let source = frames(&arrays, smplx, &model)?;
-    if source.is_empty() {
-        return Err(arrays.invalid("holds no frames".into()));
-    }
-    let map = JointMap::resolve(spec, |name| JOINT_NAMES.iter().position(|n| *n == name)).map_err(
-        |missing| LoadError::MissingJoints {
-            path: path.to_path_buf(),
-            corpus: spec.name.clone(),
-            missing,
-        },
-    )?;
-    let summary = summary_of(&arrays, spec, fps)?;
-    let frame_rate = summary.frame_rate;
-    let schedule = Schedule::new(frame_rate.effective);
-    let frames_15hz = schedule
-        .positions(source.len() as u64)
-        .map(|(before, w)| {
-            let before = before as usize;
-            let frame = if w == 0.0 {
-                &source[before]
-            } else {
-                &interpolate(&source[before], &source[before + 1], w)
-            };
-            let joints = model.joints(&rest, &frame.pose, frame.transl_m);
-            map.unify(&joints, spec)
+/// An SMPL-X parameter file whose arrays are read.
+pub(super) struct SmplxSource {
+    arrays: Arrays,
+    frames: usize,
+    frame_rate: FrameRate,
+    hand_values: Option<usize>,
+    warnings: Vec<String>,
+}
+
+impl SmplxSource {
+    /// Reads the file's arrays and checks the pose's: no body model needed.
+    pub(super) fn open(
+        path: &Path,
+        spec: &CorpusSpec,
+        fps: Option<f64>,
+    ) -> Result<Self, LoadError> {
+        let smplx = smplx_spec(spec);
+        let arrays = read_arrays(path, spec)?;
+        let (frames, hand_values) = match &smplx.pose {
+            PoseSource::Vector { key, .. } => (arrays.rows(key, Some(3 * JOINT_COUNT))?.0, None),
+            PoseSource::Separate => {
+                let frames = arrays.rows("global_orient", Some(3))?.0;
+                (frames, Some(arrays.rows("left_hand_pose", None)?.1))
+            }
+        };
+        let frame_rate = frame_rate(&arrays, spec, fps);
+        let mut warnings: Vec<String> = frame_rate.disagreement().into_iter().collect();
+        if let (Some(found), Some(expected)) = (hand_values, smplx.hand_values) {
+            if found != expected {
+                warnings.push(format!(
+                    "hands have {found} values per frame, corpus `{}` ships {expected}; reading them as {}",
+                    spec.name,
+                    if found == HAND_POSE_DIM { "axis-angle" } else { "PCA coefficients" }
+                ));
+            }
+        }
+        warnings.extend(gender_warning(&arrays, &smplx.model));
+        Ok(SmplxSource {
+            arrays,
+            frames,
+            frame_rate,
+            hand_values,
+            warnings,
         })
-        .collect();
-    Ok(Take {
-        path: path.to_path_buf(),
-        corpus: spec.name.clone(),
-        frame_rate,
-        source_frames: source.len() as u64,
-        declared_frames: None,
-        frames: frames_15hz,
-        segment: None,
-        first_frame: 0,
-        warnings: summary.warnings,
-    })
+    }
+
+    /// Whether the hands have the width the corpus ships (SHOW 12 PCA
+    /// values per hand, Streamer 45); true for a single pose vector.
+    pub(super) fn hand_width_agrees(&self, spec: &CorpusSpec) -> bool {
+        self.hand_values.is_none() || self.hand_values == smplx_spec(spec).hand_values
+    }
+
+    pub(super) fn summary(&self) -> Summary {
+        Summary {
+            frame_rate: self.frame_rate,
+            source_frames: self.frames as u64,
+            declared_frames: None,
+            frames_15hz: Schedule::new(self.frame_rate.effective).output_frames(self.frames as u64),
+            segments: 1,
+            source_joints: JOINT_NAMES.iter().map(|n| n.to_string()).collect(),
+            joints_missing: Vec::new(),
+            bvh: None,
+            hand_values: self.hand_values,
+            text: self.arrays.text.clone(),
+            warnings: self.warnings.clone(),
+        }
+    }
+
+    /// The take, posed with the body model `spec` names.
+    pub(super) fn take(self, spec: &CorpusSpec, map: &JointMap) -> Result<Take, LoadError> {
+        let smplx = smplx_spec(spec);
+        let arrays = &self.arrays;
+        let model = smplx.body_model().map_err(|source| LoadError::Model {
+            corpus: spec.name.clone(),
+            source: Box::new(source),
+        })?;
+        // (S,), (1, S) or (T, S): the first row is the subject's shape.
+        let (_, width, betas) = arrays.rows(&smplx.betas_key, None)?;
+        let rest = model.rest_joints(&betas[..width.min(betas.len())]);
+        let source = frames(arrays, smplx, &model)?;
+        if source.is_empty() {
+            return Err(arrays.invalid("holds no frames".into()));
+        }
+        let frame_rate = self.frame_rate;
+        let schedule = Schedule::new(frame_rate.effective);
+        let frames_15hz = schedule
+            .positions(source.len() as u64)
+            .map(|(before, w)| {
+                let before = before as usize;
+                let frame = if w == 0.0 {
+                    &source[before]
+                } else {
+                    &interpolate(&source[before], &source[before + 1], w)
+                };
+                let joints = model.joints(&rest, &frame.pose, frame.transl_m);
+                map.unify(&joints, spec)
+            })
+            .collect();
+        Ok(Take {
+            path: arrays.path.clone(),
+            corpus: spec.name.clone(),
+            frame_rate,
+            source_frames: source.len() as u64,
+            declared_frames: None,
+            frames: frames_15hz,
+            segment: None,
+            first_frame: 0,
+            warnings: self.warnings,
+        })
+    }
 }
