@@ -15,8 +15,8 @@ use std::path::Path;
 
 use nalgebra::{Rotation3, Vector3};
 
-use super::gesture::{Pose, Side};
-use super::SynthError;
+use crate::error::SynthError;
+use crate::gesture::{Pose, Side};
 use gestadapt_formats::bvh::euler_deg;
 
 /// Which native layout a skeleton follows.

@@ -37,8 +37,11 @@ use std::path::Path;
 
 use nalgebra::{Matrix3, Rotation3, Vector3};
 
-use super::gesture::{self, GestureTrack, Pose, Side, SpeechPlan};
-use super::{create_dir, interleave, SynthConfig, SynthCorpus, SynthError, SynthTake};
+use crate::config::SynthConfig;
+use crate::error::SynthError;
+use crate::gesture::{self, GestureTrack, Pose, Side, SpeechPlan};
+use crate::output::{create_dir, interleave};
+use crate::report::{SynthCorpus, SynthTake};
 use gestadapt_dataset::audio::{self, SampleFormat};
 use gestadapt_dataset::rng::SplitMix64;
 use gestadapt_dataset::smplx::{
@@ -698,7 +701,7 @@ pub fn synthesise_smplx_corpora(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::tests::{all_files, wrist_range};
+    use crate::bvh_corpora::tests::{all_files, wrist_range};
     use gestadapt_dataset::skeleton::{LEFT_WRIST as U_LEFT_WRIST, RIGHT_WRIST as U_RIGHT_WRIST};
     use gestadapt_dataset::source;
     use gestadapt_dataset::spec::CorpusSpec;
