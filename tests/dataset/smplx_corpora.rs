@@ -319,4 +319,21 @@ fn inspect_tells_the_smplx_corpora_apart_without_a_model() {
         "{:?}",
         report.warnings
     );
+    // A hand width neither corpus ships: both open it, neither agrees, so
+    // the first in built-in order (SHOW) is guessed and the width flagged.
+    let odd = dir.path().join("odd_hands.pkl");
+    assert!(write_show_pickle(&odd, 20, 30.0, "0.0 * t", 6));
+    let report = gestadapt_dataset::inspect::inspect(&odd, None, None).unwrap();
+    assert_eq!(
+        (report.corpus.as_str(), report.corpus_guessed),
+        ("show", true)
+    );
+    assert!(
+        report
+            .warnings
+            .iter()
+            .any(|w| w.contains("hands have 6 values per frame, corpus `show` ships 12")),
+        "{:?}",
+        report.warnings
+    );
 }
