@@ -6,10 +6,10 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-use gestadapt_dataset::audio::{write_wav, SampleFormat};
 use gestadapt_dataset::features::FEATURE_DIM;
 use gestadapt_dataset::shard::manifest::{BuildJson, CorpusSummary, SkipReason};
 use gestadapt_dataset::shard::{AUDIO_SAMPLES, STORED};
+use gestadapt_formats::wav::{write_wav, SampleFormat};
 
 use crate::common::{build_args, gestadapt, json, prepare, python_has, s};
 

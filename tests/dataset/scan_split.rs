@@ -7,10 +7,10 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use gestadapt_dataset::audio::{write_wav, SampleFormat};
 use gestadapt_dataset::scan::{Row, Status};
 use gestadapt_dataset::spec::layout::OfficialLabel;
 use gestadapt_dataset::split::{Side, SplitRow};
+use gestadapt_formats::wav::{write_wav, SampleFormat};
 
 use crate::common::{gestadapt, json, python_has, shared};
 

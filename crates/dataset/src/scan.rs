@@ -326,7 +326,7 @@ fn recording(
             let path = root.join(relative);
             row.audio_bytes = std::fs::metadata(&path).ok().map(|m| m.len());
             row.audio = Some(path.clone());
-            audio::wav_info(&path)
+            gestadapt_formats::wav::wav_info(&path)
                 .map(|info| (info.rate_hz, info.channels, info.duration_s()))
                 .map_err(|e| e.to_string())
         }

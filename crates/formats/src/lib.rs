@@ -3,7 +3,8 @@
 //!
 //! [`bvh`] reads Biovision hierarchies, [`pickle`] Python pickles (the SMPL-X
 //! parameter files of SHOW and Streamer, and the model files), [`npz`] NumPy
-//! `.npy`/`.npz` archives, all into the n-d [`array`]s they hold; [`atomic`]
+//! `.npy`/`.npz` archives, all into the n-d [`array`]s they hold; [`wav`]
+//! RIFF/WAVE audio; [`atomic`]
 //! writes a file under a temporary name and renames it, so no reader ever sees
 //! a half-written one. Nothing here depends on another crate of gestadapt.
 
@@ -12,3 +13,4 @@ pub mod atomic;
 pub mod bvh;
 pub mod npz;
 pub mod pickle;
+pub mod wav;

@@ -9,8 +9,8 @@ use crate::error::SynthError;
 use crate::gesture::{self, GestureTrack, Pose, SpeechPlan};
 use crate::output::{create_dir, interleave};
 use crate::report::{CorruptFile, SynthCorpus, SynthReport, SynthTake};
-use gestadapt_dataset::audio::{self, SampleFormat};
 use gestadapt_dataset::rng::SplitMix64;
+use gestadapt_formats::wav::{self, SampleFormat};
 
 /// A take to write: where, which skeleton, how long, which audio.
 struct Plan<'a> {
@@ -56,7 +56,7 @@ fn write_take(plan: &Plan, poses: &[Pose], audio_mono: &[f32]) -> Result<SynthTa
         text = text.replacen(&count, &format!("\nFrames: {}.0\n", poses.len()), 1);
     }
     bvh::write_text_atomic(&plan.motion, text.as_bytes())?;
-    audio::write_wav(
+    wav::write_wav(
         &plan.audio,
         plan.rate_hz,
         plan.channels,
@@ -132,7 +132,7 @@ pub fn synthesise_bvh_corpora(out: &Path, config: &SynthConfig) -> Result<SynthR
     let middle = data_start + (text.len() - data_start) / 2;
     let cut = middle + text[middle..].find(' ').expect("a data line has spaces");
     bvh::write_text_atomic(&corrupt_bvh, &text.as_bytes()[..cut])?;
-    audio::write_wav(
+    wav::write_wav(
         &corrupt_bvh.with_extension("wav"),
         16_000,
         1,
@@ -226,6 +226,7 @@ pub fn synthesise_bvh_corpora(out: &Path, config: &SynthConfig) -> Result<SynthR
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
+    use gestadapt_dataset::audio;
     use gestadapt_dataset::skeleton::{LEFT_WRIST, RIGHT_WRIST};
     use gestadapt_dataset::source::{self, LoadError};
     use gestadapt_dataset::spec::CorpusSpec;
@@ -312,7 +313,7 @@ pub(crate) mod tests {
                     still += usize::from(!moved);
                 }
 
-                let wav = audio::read_wav(&take.audio).unwrap();
+                let wav = wav::read_wav(&take.audio).unwrap();
                 assert_eq!(
                     (wav.rate_hz, wav.channels),
                     (take.audio_rate_hz, take.audio_channels)

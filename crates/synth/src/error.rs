@@ -3,6 +3,7 @@
 use std::path::PathBuf;
 
 use gestadapt_dataset::audio::AudioError;
+use gestadapt_formats::wav::WavError;
 
 /// Synthesis failed.
 #[derive(Debug, thiserror::Error)]
@@ -15,6 +16,8 @@ pub enum SynthError {
     },
     #[error(transparent)]
     Audio(#[from] AudioError),
+    #[error(transparent)]
+    Wav(#[from] WavError),
     #[error("minutes must be a positive finite number, got {0}")]
     Minutes(f64),
 }

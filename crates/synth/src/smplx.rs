@@ -42,7 +42,6 @@ use crate::error::SynthError;
 use crate::gesture::{self, GestureTrack, Pose, Side, SpeechPlan};
 use crate::output::{create_dir, interleave};
 use crate::report::{SynthCorpus, SynthTake};
-use gestadapt_dataset::audio::{self, SampleFormat};
 use gestadapt_dataset::rng::SplitMix64;
 use gestadapt_dataset::smplx::{
     rodrigues, FullPose, SmplxJoints, SmplxModel, HAND_POSE_DIM, HAND_START, HEAD, JOINT_COUNT,
@@ -51,6 +50,7 @@ use gestadapt_dataset::smplx::{
 use gestadapt_formats::array::{Array, ArrayData};
 use gestadapt_formats::npz::{write_npz, Compression};
 use gestadapt_formats::pickle::{self, Value};
+use gestadapt_formats::wav::{self, SampleFormat};
 
 /// Number of PCA coefficients per hand in SHOW.
 pub const SHOW_HAND_PCA: usize = 12;
@@ -315,7 +315,7 @@ fn write_audio(
     mono: &[f32],
 ) -> Result<(), SynthError> {
     create_dir(path.parent().expect("a file has a directory"))?;
-    audio::write_wav(
+    wav::write_wav(
         path,
         rate_hz,
         channels,
@@ -702,6 +702,7 @@ pub fn synthesise_smplx_corpora(
 mod tests {
     use super::*;
     use crate::bvh_corpora::tests::{all_files, wrist_range};
+    use gestadapt_dataset::audio;
     use gestadapt_dataset::skeleton::{LEFT_WRIST as U_LEFT_WRIST, RIGHT_WRIST as U_RIGHT_WRIST};
     use gestadapt_dataset::source;
     use gestadapt_dataset::spec::CorpusSpec;
@@ -810,7 +811,7 @@ mod tests {
                         .map(|&x| x as f32)
                         .collect::<Vec<f32>>()
                 } else {
-                    let wav = audio::read_wav(&take.audio).unwrap();
+                    let wav = wav::read_wav(&take.audio).unwrap();
                     assert_eq!(
                         (wav.rate_hz, wav.channels),
                         (take.audio_rate_hz, take.audio_channels)

@@ -73,7 +73,7 @@ pub fn audio_slice(audio_16k: &[f32], first_frame: i64) -> Vec<i16> {
         let n = (AUDIO_SAMPLES - skip).min(audio_16k.len() - from);
         slice[skip..skip + n].copy_from_slice(&audio_16k[from..from + n]);
     }
-    crate::audio::to_i16(&slice)
+    gestadapt_formats::wav::to_i16(&slice)
 }
 
 #[cfg(test)]
@@ -89,12 +89,12 @@ mod tests {
         assert_eq!(before.len(), AUDIO_SAMPLES);
         assert!(before[..4267].iter().all(|&s| s == 0));
         assert_eq!(before[4267], 0);
-        assert_eq!(before[4268], crate::audio::to_i16(&[audio[1]])[0]);
+        assert_eq!(before[4268], gestadapt_formats::wav::to_i16(&[audio[1]])[0]);
         // Frame 40 starts at sample 40·16000/15 = 42,666.67, rounded down.
         let inside = audio_slice(&audio, 40);
         assert_eq!(
             inside,
-            crate::audio::to_i16(&audio[42_666..42_666 + AUDIO_SAMPLES])
+            gestadapt_formats::wav::to_i16(&audio[42_666..42_666 + AUDIO_SAMPLES])
         );
     }
 
