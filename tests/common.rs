@@ -10,6 +10,14 @@ pub const TRINITY_SKELETON: &str = "samples/trinity/skeleton_genea2020_trinity.j
 
 pub use gestadapt_testkit::{python_has, root, shared};
 
+/// An f64 array of `shape` holding `values`, as npy files and pickles carry.
+pub fn f64_array(shape: Vec<usize>, values: Vec<f64>) -> gestadapt_formats::array::Array {
+    gestadapt_formats::array::Array {
+        shape,
+        data: gestadapt_formats::array::ArrayData::F64(values),
+    }
+}
+
 /// Runs the `gestadapt` binary.
 pub fn gestadapt(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_gestadapt"))

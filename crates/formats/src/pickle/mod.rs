@@ -74,9 +74,10 @@
 //! an error, as are unhashable dict keys and arrays whose data does not
 //! fit their shape.
 //!
-//! [`read`] holds the reader, [`write`] the writer.
+//! [`read`] holds the reader, [`write`] the writer, [`opcodes`] the opcode
+//! table both use (public for tests that build or walk pickles byte by byte).
 
-mod opcodes;
+pub mod opcodes;
 mod read;
 mod write;
 

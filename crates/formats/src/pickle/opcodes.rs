@@ -4,10 +4,10 @@
 /// Defines each opcode's constant and `opcode_name`, from one table.
 macro_rules! opcodes {
     ($($name:ident = $byte:expr),* $(,)?) => {
-        $(pub(super) const $name: u8 = $byte;)*
+        $(pub const $name: u8 = $byte;)*
 
         /// The pickletools name of an opcode, for error messages.
-        pub(super) fn opcode_name(op: u8) -> Option<&'static str> {
+        pub fn opcode_name(op: u8) -> Option<&'static str> {
             match op {
                 $($name => Some(stringify!($name)),)*
                 _ => None,
