@@ -127,6 +127,7 @@ fn reports(windows: u64) -> Vec<RecordingReport> {
                 audio_sha256: format!("{r:064x}"),
                 stamp: "bench".into(),
                 frames: kept * 10 + 38,
+                audio_samples: (kept * 10 + 38) * 16_000 / 15,
                 funnel: Funnel {
                     candidates: kept * 2,
                     silence: kept / 2,

@@ -226,12 +226,13 @@ fn report(
 /// A table of the funnel per corpus: candidates, each filter's drops, kept.
 pub fn print_funnel(build: &BuildJson) {
     println!(
-        "{:<15} {:>5} {:>7} {:>9} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} {:>7}",
+        "{:<15} {:>5} {:>7} {:>9} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} {:>7}",
         "corpus",
         "recs",
         "hours",
         "candidates",
         "no_ext",
+        "no_audio",
         "missing",
         "unstable",
         "still",
@@ -247,11 +248,12 @@ pub fn print_funnel(build: &BuildJson) {
     for (corpus, s) in rows {
         let f = &s.funnel;
         println!(
-            "{corpus:<15} {:>5} {:>7.2} {:>9} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} {:>7}",
+            "{corpus:<15} {:>5} {:>7.2} {:>9} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} {:>7}",
             s.recordings,
             s.hours,
             f.candidates,
             f.no_extension,
+            f.audio_ended,
             f.missing_frames,
             f.unstable_envelope,
             f.stationary,

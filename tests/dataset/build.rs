@@ -1,15 +1,16 @@
 //! `gestadapt build` and `merge` through the binary, on the synthetic
 //! corpora: byte-identical shards whatever the thread count, resuming after
-//! SIGKILL, parts merged, bad recordings reported, audio alignment, and the
-//! shards read back by pyarrow.
+//! SIGKILL, parts merged, bad recordings reported, audio alignment, windows
+//! only where the audio lasts, and the shards read back by pyarrow.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 use gestadapt_dataset::features::FEATURE_DIM;
 use gestadapt_dataset::shard::manifest::{BuildJson, CorpusSummary, SkipReason};
-use gestadapt_dataset::shard::{AUDIO_SAMPLES, STORED};
-use gestadapt_formats::wav::{write_wav, SampleFormat};
+use gestadapt_dataset::shard::reader::{int32s, read_columns, strings};
+use gestadapt_dataset::shard::{audio_start, column, AUDIO_SAMPLES, STORED};
+use gestadapt_formats::wav::{read_wav, write_wav, SampleFormat};
 
 use crate::common::{build_args, gestadapt, json, prepare, python_has, s};
 
@@ -87,7 +88,13 @@ fn shards_are_byte_identical_across_thread_counts_runs_and_parts() {
     let f = build.total.funnel;
     assert_eq!(
         f.candidates,
-        f.no_extension + f.missing_frames + f.unstable_envelope + f.stationary + f.silence + f.kept
+        f.no_extension
+            + f.audio_ended
+            + f.missing_frames
+            + f.unstable_envelope
+            + f.stationary
+            + f.silence
+            + f.kept
     );
     // TED's undetected frames are dropped as missing; nothing else misses frames.
     assert_eq!(
@@ -330,6 +337,107 @@ for f in sorted(glob.glob(sys.argv[1] + '/*/shard-*.parquet')):
         }
     }
     assert!(hearing >= 2, "{hearing} windows hear the click");
+}
+
+/// The start frames of each recording's windows, over both splits.
+fn starts(out: &Path) -> std::collections::BTreeMap<String, Vec<i32>> {
+    let mut starts = std::collections::BTreeMap::<String, Vec<i32>>::new();
+    for entry in build_json(out).shards {
+        let path = out.join(&entry.path);
+        for batch in read_columns(&path, &[column::RECORDING, column::START_FRAME]).unwrap() {
+            let recordings = strings(&path, &batch, column::RECORDING).unwrap();
+            let frames = int32s(&path, &batch, column::START_FRAME).unwrap();
+            for (recording, frame) in recordings.iter().zip(frames.iter()) {
+                starts
+                    .entry(recording.unwrap().to_string())
+                    .or_default()
+                    .push(frame.unwrap());
+            }
+        }
+    }
+    starts
+}
+
+/// A WAV 10 % shorter than its motion keeps its recording: windows are cut
+/// only where the audio lasts (no zero-padded speech), the dropped
+/// candidates are counted as `audio_ended`, and build.json gives the
+/// motion, audio, overlap and trimmed seconds.
+#[test]
+fn a_short_wav_gives_windows_only_where_its_audio_lasts() {
+    let dir = tempfile::tempdir().unwrap();
+    let (scans, split, model) = prepare(dir.path(), "1");
+    let whole = dir.path().join("whole");
+    assert!(run_build(&scans, &split, &model, &whole, &[])
+        .status
+        .success());
+
+    let id = "zeggs/clean/001_Neutral_0_x_1_0";
+    let wav_path = dir
+        .path()
+        .join("corpora/zeggs/clean/001_Neutral_0_x_1_0.wav");
+    let wav = read_wav(&wav_path).unwrap();
+    let kept_frames = wav.frames * 90 / 100;
+    write_wav(
+        &wav_path,
+        wav.rate_hz,
+        1,
+        SampleFormat::Float32,
+        &wav.mono[..kept_frames],
+        None,
+    )
+    .unwrap();
+    let short = dir.path().join("short");
+    assert!(run_build(&scans, &split, &model, &short, &[])
+        .status
+        .success());
+
+    let recording = |out: &Path| {
+        build_json(out)
+            .inputs
+            .recordings
+            .into_iter()
+            .find(|r| r.id == id)
+            .unwrap()
+    };
+    let (before, after) = (recording(&whole), recording(&short));
+    // The resampled audio is round(n·16000/rate) samples.
+    let audio_samples =
+        ((kept_frames as u64 * 16_000 + wav.rate_hz as u64 / 2) / wav.rate_hz as u64) as i64;
+    assert_eq!(after.audio_s, audio_samples as f64 / 16_000.0);
+    assert_eq!(after.motion_s, before.motion_s);
+    assert!(
+        (after.audio_s / before.audio_s - 0.9).abs() < 1e-4,
+        "{} s of {} s",
+        after.audio_s,
+        before.audio_s
+    );
+    assert_eq!(
+        before.trimmed_s,
+        (before.motion_s - before.audio_s).max(0.0)
+    );
+    assert_eq!(after.overlap_s, after.motion_s.min(after.audio_s));
+    assert_eq!(after.trimmed_s, after.motion_s - after.audio_s);
+    assert!(after.trimmed_s > 0.5, "{} s trimmed", after.trimmed_s);
+
+    // The same windows as before, less those whose audio passes the end.
+    let (all, fewer) = (starts(&whole), starts(&short));
+    let expected: Vec<i32> = all[id]
+        .iter()
+        .copied()
+        .filter(|&start| audio_start(start as i64) + AUDIO_SAMPLES as i64 <= audio_samples)
+        .collect();
+    assert!(expected.len() < all[id].len(), "no window lost its audio");
+    assert_eq!(fewer[id], expected);
+    assert_eq!(after.windows, expected.len() as u64);
+    let funnel = build_json(&short).corpora["zeggs"].funnel;
+    assert!(funnel.audio_ended >= 1, "{funnel:?}");
+    assert_eq!(build_json(&whole).corpora["zeggs"].funnel.audio_ended, 0);
+    // The other recordings are untouched.
+    for (recording, windows) in &all {
+        if recording != id {
+            assert_eq!(&fewer[recording], windows, "{recording}");
+        }
+    }
 }
 
 #[test]

@@ -219,7 +219,7 @@ fn shard_schema_matches_the_writer() {
         ("wrists", "34 frames x (left xyz, right xyz), metres, canonical-length decoding of motion"),
         ("envelope", "(lx, ux, ly, uy, lz, uz): the smallest axis-aligned box holding both wrists over the 30 target frames, in arm lengths (0.69 m)"),
         ("body_envelope", "the same box for every upper-body joint but spine3"),
-        ("audio", "16 kHz mono int16, samples [floor(start_frame*16000/15), +36266), zero past the end of the recording"),
+        ("audio", "16 kHz mono int16, samples [floor(start_frame*16000/15), +36266), all inside the recording's audio"),
     ];
     let fields: Vec<&str> = schema.fields().iter().map(|f| f.name().as_str()).collect();
     let names: Vec<&str> = meanings.iter().map(|(n, _)| *n).collect();

@@ -78,6 +78,7 @@ fn report_of(id: &str, split: &str, windows: u64, funnel: Funnel) -> RecordingRe
         audio_sha256: format!("audio-{id}"),
         stamp: "test".into(),
         frames: 15 * 3600,
+        audio_samples: 16_000 * 3600,
         funnel: Funnel {
             kept: windows,
             ..funnel

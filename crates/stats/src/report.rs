@@ -227,6 +227,7 @@ fn figures(out: &Path, report: &Report, views: &Views) -> Result<Vec<String>, St
             "stationary",
             "unstable envelope",
             "missing frames",
+            "audio ended",
             "no extension",
         ]
         .map(String::from)
@@ -241,6 +242,7 @@ fn figures(out: &Path, report: &Report, views: &Views) -> Result<Vec<String>, St
                     f.funnel.stationary,
                     f.funnel.unstable_envelope,
                     f.funnel.missing_frames,
+                    f.funnel.audio_ended,
                     f.funnel.no_extension,
                 ]
                 .map(|v| v as f64)
@@ -402,18 +404,19 @@ fn funnel(md: &mut String, r: &Report) {
     let _ = writeln!(md, "## Funnel\n");
     let _ = writeln!(
         md,
-        "| corpus | recordings | hours | candidates | no extension | missing frames | unstable envelope | stationary | silence | kept | train windows (recordings) | test windows (recordings) |"
+        "| corpus | recordings | hours | candidates | no extension | audio ended | missing frames | unstable envelope | stationary | silence | kept | train windows (recordings) | test windows (recordings) |"
     );
-    let _ = writeln!(md, "|---|--:|--:|--:|--:|--:|--:|--:|--:|--:|--:|--:|");
+    let _ = writeln!(md, "|---|--:|--:|--:|--:|--:|--:|--:|--:|--:|--:|--:|--:|");
     let total = ("**total**".to_string(), &r.funnel_total);
     for (name, f) in r.funnel.iter().map(|(n, f)| (n.clone(), f)).chain([total]) {
         let _ = writeln!(
             md,
-            "| {name} | {} | {:.2} | {} | {} | {} | {} | {} | {} | {} | {} ({}) | {} ({}) |",
+            "| {name} | {} | {:.2} | {} | {} | {} | {} | {} | {} | {} | {} | {} ({}) | {} ({}) |",
             f.recordings,
             f.hours,
             f.funnel.candidates,
             f.funnel.no_extension,
+            f.funnel.audio_ended,
             f.funnel.missing_frames,
             f.funnel.unstable_envelope,
             f.funnel.stationary,

@@ -233,6 +233,7 @@ fn stamp(config: &BuildConfig, model: Option<&String>) -> String {
     let text = serde_json::json!({
         "config": config,
         "version": env!("CARGO_PKG_VERSION"),
+        "build_schema": BUILD_SCHEMA,
         "shard_schema": crate::shard::SCHEMA_VERSION,
         "model": model,
     })
@@ -651,6 +652,10 @@ fn summarise(
                     motion_sha256: r.motion_sha256.clone(),
                     audio_sha256: r.audio_sha256.clone(),
                     windows: r.funnel.kept,
+                    motion_s: r.motion_s(),
+                    audio_s: r.audio_s(),
+                    overlap_s: r.motion_s().min(r.audio_s()),
+                    trimmed_s: (r.motion_s() - r.audio_s()).max(0.0),
                 })
                 .collect(),
         },

@@ -38,12 +38,24 @@ pub struct RecordingReport {
     pub stamp: String,
     /// 15 Hz frames of the recording, gaps included.
     pub frames: u64,
+    /// 16 kHz samples of its audio.
+    pub audio_samples: u64,
     pub funnel: Funnel,
 }
 
 impl RecordingReport {
     pub fn hours(&self) -> f64 {
-        self.frames as f64 / 15.0 / 3600.0
+        self.motion_s() / 3600.0
+    }
+
+    /// Seconds of motion, gaps included.
+    pub fn motion_s(&self) -> f64 {
+        self.frames as f64 / 15.0
+    }
+
+    /// Seconds of audio.
+    pub fn audio_s(&self) -> f64 {
+        self.audio_samples as f64 / crate::audio::DATASET_RATE_HZ as f64
     }
 
     /// What every shard row of this recording carries.
@@ -138,6 +150,7 @@ pub fn build(
         audio_sha256,
         stamp: stamp.to_string(),
         frames: length as u64,
+        audio_samples: audio_16k.len() as u64,
         funnel: Funnel::default(),
     };
     write_spill(&path, &timeline, &audio_16k, config, &mut report)

@@ -10,7 +10,7 @@ use crate::features::{self, Joints, FEATURE_DIM};
 use crate::shard::config::BuildConfig;
 use crate::shard::manifest::{DropReason, Funnel};
 use crate::shard::writer::Window;
-use crate::shard::{audio_slice, HISTORY, SPAN, STORED};
+use crate::shard::{audio_slice, audio_start, AUDIO_SAMPLES, HISTORY, SPAN, STORED};
 use crate::skeleton::{ARM_LENGTH_M, JOINT_COUNT, LEFT_WRIST, RIGHT_WRIST, SPINE3};
 use crate::unify::facing_yaw_rad;
 
@@ -98,6 +98,10 @@ fn window(
 ) -> Result<Window, DropReason> {
     if start + SPAN > timeline.len() {
         return Err(DropReason::NoExtension);
+    }
+    // No zero-padded speech: the window's audio must lie inside the track.
+    if audio_start(start as i64) + AUDIO_SAMPLES as i64 > audio_16k.len() as i64 {
+        return Err(DropReason::AudioEnded);
     }
     let frames: Vec<Joints> = timeline[start..start + SPAN]
         .iter()
@@ -258,6 +262,7 @@ mod tests {
             Funnel {
                 candidates: 9,
                 no_extension: 1,
+                audio_ended: 0,
                 missing_frames: 1,
                 unstable_envelope: 1,
                 stationary: 1,
@@ -266,6 +271,42 @@ mod tests {
             }
         );
         assert_eq!(starts, [30, 60, 70]);
+    }
+
+    #[test]
+    fn windows_are_cut_only_where_the_audio_lasts() {
+        let (timeline, audio) = constructed();
+        let config = BuildConfig::default();
+        // The window at 70 hears samples [74,666, 110,932): with the audio
+        // one sample shorter it is dropped, at exactly that length kept.
+        for (samples, kept, ended) in [
+            (110_932, vec![30, 60, 70], 0),
+            (110_931, vec![30, 60], 1),
+            // The audio ends at frame 100 (86 % of the motion): the same.
+            (100 * 16_000 / 15, vec![30, 60], 1),
+            // Ending at frame 50, only 0 and 10 fit; 0 spans the missing
+            // frame and 10 hears silence.
+            (50 * 16_000 / 15, vec![], 6),
+        ] {
+            let mut starts = Vec::new();
+            let funnel = cut(&timeline, &audio[..samples], &config, |w| {
+                assert!(audio_start(w.start_frame as i64) + AUDIO_SAMPLES as i64 <= samples as i64);
+                starts.push(w.start_frame)
+            });
+            assert_eq!(starts, kept, "{samples} samples");
+            assert_eq!(funnel.audio_ended, ended, "{samples} samples");
+            assert_eq!(funnel.no_extension, 1, "{samples} samples");
+            assert_eq!(
+                funnel.candidates,
+                funnel.no_extension
+                    + funnel.audio_ended
+                    + funnel.missing_frames
+                    + funnel.unstable_envelope
+                    + funnel.stationary
+                    + funnel.silence
+                    + funnel.kept
+            );
+        }
     }
 
     #[test]

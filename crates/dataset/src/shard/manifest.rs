@@ -12,8 +12,9 @@ use crate::shard::config::BuildConfig;
 
 /// The `schema` of the `build.json` this version writes and reads. Version 2
 /// gave each skipped recording a [`SkipReason`] and its detail, and each
-/// summary `skipped_by_reason`.
-pub const BUILD_SCHEMA: &str = "gestadapt.build/2";
+/// summary `skipped_by_reason`; version 3 added the `audio_ended` drop and
+/// each input recording's motion, audio and overlap seconds.
+pub const BUILD_SCHEMA: &str = "gestadapt.build/3";
 
 /// `build.json`: only what the inputs and config determine.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -43,6 +44,13 @@ pub struct InputRecording {
     pub motion_sha256: String,
     pub audio_sha256: String,
     pub windows: u64,
+    /// Seconds of motion (15 Hz frames, gaps included) and of audio.
+    pub motion_s: f64,
+    pub audio_s: f64,
+    /// Seconds of motion that have audio: windows are cut only there.
+    pub overlap_s: f64,
+    /// Seconds of motion after the audio ends, which no window uses.
+    pub trimmed_s: f64,
 }
 
 /// A `build.json` that cannot be read.
@@ -135,6 +143,8 @@ pub struct ShardEntry {
 pub enum DropReason {
     /// The recording ends before the extension frames.
     NoExtension,
+    /// The window's audio runs past the end of the recording's audio.
+    AudioEnded,
     /// A frame of the candidate is missing (a gap in the source), or has a
     /// degenerate skeleton that cannot be encoded.
     MissingFrames,
@@ -151,6 +161,7 @@ pub enum DropReason {
 pub struct Funnel {
     pub candidates: u64,
     pub no_extension: u64,
+    pub audio_ended: u64,
     pub missing_frames: u64,
     pub unstable_envelope: u64,
     pub stationary: u64,
@@ -162,6 +173,7 @@ impl Funnel {
     pub(crate) fn count(&mut self, drop: DropReason) {
         let counter = match drop {
             DropReason::NoExtension => &mut self.no_extension,
+            DropReason::AudioEnded => &mut self.audio_ended,
             DropReason::MissingFrames => &mut self.missing_frames,
             DropReason::UnstableEnvelope => &mut self.unstable_envelope,
             DropReason::Stationary => &mut self.stationary,
@@ -174,6 +186,7 @@ impl Funnel {
     pub fn add(&mut self, other: &Funnel) {
         self.candidates += other.candidates;
         self.no_extension += other.no_extension;
+        self.audio_ended += other.audio_ended;
         self.missing_frames += other.missing_frames;
         self.unstable_envelope += other.unstable_envelope;
         self.stationary += other.stationary;
@@ -195,7 +208,7 @@ mod tests {
         let error = BuildJson::read(dir.path()).unwrap_err().to_string();
         assert!(
             error.ends_with(
-                "build.json: schema `gestadapt.build/1`, but this gestadapt reads `gestadapt.build/2`: rebuild it with this version"
+                "build.json: schema `gestadapt.build/1`, but this gestadapt reads `gestadapt.build/3`: rebuild it with this version"
             ),
             "{error}"
         );

@@ -58,13 +58,20 @@ pub const AUDIO_SAMPLES: usize = STORED * crate::audio::DATASET_RATE_HZ as usize
 pub const WINDOW_BYTES: usize =
     STORED * FEATURE_DIM * 4 + STORED * 6 * 4 + 2 * 6 * 4 + AUDIO_SAMPLES * 2 + 4;
 
+/// The first 16 kHz sample heard by a window whose first (history) frame is
+/// `first_frame`: ⌊first_frame·16000/15⌋. The window hears `AUDIO_SAMPLES`
+/// samples from there on.
+pub fn audio_start(first_frame: i64) -> i64 {
+    (first_frame * crate::audio::DATASET_RATE_HZ as i64).div_euclid(15)
+}
+
 /// The `AUDIO_SAMPLES` samples heard by a window whose first (history) frame
 /// is `first_frame` of a recording whose audio is `audio_16k` (16 kHz): from
-/// sample ⌊first_frame·16000/15⌋ on, int16, zero outside the track (a
-/// `first_frame` before the track, as sampling from the start has, is
-/// negative).
+/// sample [`audio_start`] on, int16, zero outside the track. The build cuts
+/// only windows inside the track; sampling's first window starts before it
+/// (a negative `first_frame`).
 pub fn audio_slice(audio_16k: &[f32], first_frame: i64) -> Vec<i16> {
-    let first = (first_frame * crate::audio::DATASET_RATE_HZ as i64).div_euclid(15);
+    let first = audio_start(first_frame);
     let mut slice = vec![0.0f32; AUDIO_SAMPLES];
     // Zeros before the track (a negative `first`), then the track, then zeros.
     let skip = usize::try_from(-first).unwrap_or(0).min(AUDIO_SAMPLES);

@@ -39,7 +39,8 @@ pub struct Window {
     pub envelope: [f32; 6],
     /// The same for every joint of the upper body but spine3 (the origin).
     pub body_envelope: [f32; 6],
-    /// 16 kHz int16, [floor(start_frame·16000/15), +36266), zero-padded.
+    /// 16 kHz int16, [floor(start_frame·16000/15), +36266): the build cuts
+    /// only windows whose audio lies inside the recording's.
     pub audio: Vec<i16>,
 }
 
