@@ -549,25 +549,17 @@ mod tests {
     }
 
     #[test]
-    fn real_beat_samples_read_with_their_header_facts() {
-        for (relative, format, frames) in [
-            (BEAT_FLOAT, SampleFormat::Float32, 1_025_558),
-            (BEAT_PCM16, SampleFormat::Pcm16, 1_088_000),
-        ] {
-            let Some(path) = shared("real_beat_samples_read_with_their_header_facts", relative)
-            else {
+    fn real_beat_audio_is_copied_at_16_khz_and_mostly_voiced() {
+        // The header facts of these files are checked in `formats::wav`.
+        for relative in [BEAT_FLOAT, BEAT_PCM16] {
+            let Some(path) = shared(
+                "real_beat_audio_is_copied_at_16_khz_and_mostly_voiced",
+                relative,
+            ) else {
                 return;
             };
             let wav = read_wav(&path).unwrap();
-            assert_eq!(
-                (wav.rate_hz, wav.channels, wav.format, wav.frames),
-                (16_000, 1, format, frames)
-            );
-            assert_eq!(wav.mono.len(), frames);
-            assert!(
-                wav.mono.iter().all(|x| (-1.0..=1.0).contains(x)),
-                "{relative}: a sample outside [-1, 1]"
-            );
+            assert_eq!(wav.rate_hz, DATASET_RATE_HZ, "{relative}");
             let audio = load_16k(&path).unwrap();
             assert_eq!(
                 audio.samples, wav.mono,

@@ -708,6 +708,7 @@ fn write_chunk(out: &mut impl Write, id: &[u8; 4], body: &[u8]) -> io::Result<()
 #[cfg(test)]
 mod tests {
     use super::*;
+    use gestadapt_testkit::shared;
 
     /// Chunk ids of a RIFF file, in order.
     fn chunk_ids(bytes: &[u8]) -> Vec<String> {
@@ -788,6 +789,45 @@ mod tests {
             SampleFormat::Pcm24 => (quantise(x, 8_388_608.0) << 8) as i32 as f32 / 2_147_483_648.0,
             SampleFormat::Pcm32 => quantise(x, 2_147_483_648.0) as i32 as f32 / 2_147_483_648.0,
             SampleFormat::Float32 => x,
+        }
+    }
+
+    /// Real BEAT files, one float and one PCM16: their header facts, every
+    /// sample inside [-1, 1], and the header-only read agreeing.
+    #[test]
+    fn real_beat_samples_read_with_their_header_facts() {
+        for (relative, format, frames) in [
+            (
+                "samples/beat/2_scott_0_1_1.wav",
+                SampleFormat::Float32,
+                1_025_558,
+            ),
+            (
+                "samples/beat/2_scott_0_3_3.wav",
+                SampleFormat::Pcm16,
+                1_088_000,
+            ),
+        ] {
+            let Some(path) = shared("real_beat_samples_read_with_their_header_facts", relative)
+            else {
+                return;
+            };
+            let wav = read_wav(&path).unwrap();
+            assert_eq!(
+                (wav.rate_hz, wav.channels, wav.format, wav.frames),
+                (16_000, 1, format, frames)
+            );
+            assert_eq!(wav.mono.len(), frames);
+            assert!(
+                wav.mono.iter().all(|x| (-1.0..=1.0).contains(x)),
+                "{relative}: a sample outside [-1, 1]"
+            );
+            let info = wav_info(&path).unwrap();
+            assert_eq!(
+                (info.rate_hz, info.channels, info.format, info.frames),
+                (16_000, 1, format, frames as u64),
+                "{relative}: header-only read"
+            );
         }
     }
 
