@@ -1,14 +1,16 @@
-//! `gestadapt convert FILE --corpus NAME [--fps F] --out OUT.parquet`.
+//! `gestadapt convert FILE --corpus NAME [--fps F] [--audio WAV] --out OUT.parquet`.
 
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use clap::Args;
+use gestadapt_dataset::alignment::{Action, Alignment};
+use gestadapt_dataset::inspect::inspect;
 use gestadapt_dataset::motion_file::MotionFile;
 use gestadapt_dataset::resample::TARGET_FPS;
 use gestadapt_dataset::source::load_segments;
 
-use super::{print_json, spec_json, SourceArgs};
+use super::{audio_seconds, print_json, spec_json, AlignmentArgs, SourceArgs};
 
 #[derive(Args, Debug)]
 pub struct ConvertArgs {
@@ -26,6 +28,14 @@ pub struct ConvertArgs {
         required_unless_present = "print_config"
     )]
     out: Option<PathBuf>,
+    /// The recording's audio (a WAV): check first that motion and audio
+    /// last as long as each other, as `scan` does. A recording a scan would
+    /// skip is refused (exit 1); one whose frame rate it would repair is
+    /// converted at the repaired rate (never when --fps is given).
+    #[arg(long, value_name = "WAV")]
+    audio: Option<PathBuf>,
+    #[command(flatten)]
+    alignment: AlignmentArgs,
     /// Print a summary as JSON on stdout.
     #[arg(long)]
     json: bool,
@@ -55,7 +65,28 @@ pub fn run(args: ConvertArgs) -> anyhow::Result<()> {
     let out = args
         .out
         .expect("clap requires --out without --print-config");
-    let takes = load_segments(&args.source.file, &spec, args.source.fps)?;
+    let file = &args.source.file;
+    let mut fps = args.source.fps;
+    let mut alignment: Option<Alignment> = None;
+    if let Some(audio) = &args.audio {
+        let mut config = args.alignment.config();
+        // A rate given by hand is the user's to choose: checked, not repaired.
+        config.strict_fps |= fps.is_some();
+        let checked = inspect(file, Some(&spec), fps)?.align(audio_seconds(audio)?, &config);
+        match checked.action {
+            Action::Skipped => {
+                anyhow::bail!("{}: not converted: {}", file.display(), checked.reason)
+            }
+            Action::Repaired => {
+                log::warn!("{}: {}", file.display(), checked.reason);
+                fps = Some(checked.fps);
+            }
+            Action::Trimmed => log::info!("{}: {}", file.display(), checked.reason),
+            Action::Ok => {}
+        }
+        alignment = Some(checked);
+    }
+    let takes = load_segments(file, &spec, fps)?;
     let file_name = args
         .source
         .file
@@ -108,6 +139,7 @@ pub fn run(args: ConvertArgs) -> anyhow::Result<()> {
             "source_frames": first.source_frames,
             "frames": takes.iter().map(|t| t.frames.len()).sum::<usize>(),
             "files": written,
+            "alignment": alignment,
         }))?;
     }
     Ok(())

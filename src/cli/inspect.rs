@@ -1,9 +1,9 @@
-//! `gestadapt inspect FILE [--corpus NAME] [--fps F] [--json]`.
+//! `gestadapt inspect FILE [--corpus NAME] [--fps F] [--audio WAV] [--json]`.
 
 use clap::Args;
 use gestadapt_dataset::inspect::inspect;
 
-use super::{print_json, SourceArgs};
+use super::{audio_seconds, print_json, AlignmentArgs, SourceArgs};
 
 #[derive(Args, Debug)]
 pub struct InspectArgs {
@@ -14,6 +14,12 @@ pub struct InspectArgs {
     /// skeleton for BVH files when left out.
     #[arg(long, value_name = "NAME")]
     corpus: Option<String>,
+    /// The recording's audio (a WAV): check that motion and audio last as
+    /// long as each other, as `scan` does, and say what a scan would do.
+    #[arg(long, value_name = "WAV")]
+    audio: Option<std::path::PathBuf>,
+    #[command(flatten)]
+    alignment: AlignmentArgs,
     /// Print the report as JSON on stdout.
     #[arg(long)]
     json: bool,
@@ -25,7 +31,10 @@ pub fn run(args: InspectArgs) -> anyhow::Result<()> {
         .as_deref()
         .map(|c| args.source.spec(c))
         .transpose()?;
-    let report = inspect(&args.source.file, spec.as_ref(), args.source.fps)?;
+    let mut report = inspect(&args.source.file, spec.as_ref(), args.source.fps)?;
+    if let Some(audio) = &args.audio {
+        report.alignment = Some(report.align(audio_seconds(audio)?, &args.alignment.config()));
+    }
     for warning in &report.warnings {
         log::warn!("{}: {warning}", report.file.display());
     }
@@ -86,6 +95,20 @@ pub fn run(args: InspectArgs) -> anyhow::Result<()> {
             .map(|(name, value)| format!("{name}={value:?}"))
             .collect();
         println!("strings     {}", members.join(" "));
+    }
+    if let Some(a) = &report.alignment {
+        println!(
+            "audio       {:.2} s against {:.2} s of motion at {} fps: {}{}",
+            a.audio_s,
+            a.motion_s,
+            a.fps,
+            a.action.name(),
+            if a.reason.is_empty() {
+                String::new()
+            } else {
+                format!(" ({})", a.reason)
+            }
+        );
     }
     Ok(())
 }

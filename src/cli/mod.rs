@@ -1,6 +1,7 @@
 //! Subcommand arguments (clap derive, one `Args` struct per subcommand) and
 //! the dispatch to each subcommand's `run`.
 
+mod audit;
 mod build;
 mod check_representation;
 mod convert;
@@ -22,6 +23,7 @@ use std::process::ExitCode;
 
 use anyhow::Context;
 use clap::{Args, Parser, Subcommand};
+use gestadapt_dataset::alignment::AlignmentConfig;
 use gestadapt_dataset::inspect::InspectError;
 use gestadapt_dataset::spec::{CorpusSpec, SpecError};
 
@@ -68,6 +70,10 @@ enum Command {
     /// List a corpus's native release tree: one row per recording (ids,
     /// speaker, paths, fps, length, audio, official split) and per stray file.
     Scan(scan::ScanArgs),
+    /// Report what the scans decided about each recording's motion and
+    /// audio (ok, trimmed, repaired, skipped, with the durations and frame
+    /// rates), before a build.
+    Audit(audit::AuditArgs),
     /// Split scanned recordings into train and test, per corpus and by
     /// group (a take with its mirror, a TED video), seeded or official.
     Split(split::SplitArgs),
@@ -135,6 +141,36 @@ impl SourceArgs {
             smplx.model = model.clone();
         }
         Ok(spec)
+    }
+}
+
+/// How closely motion and audio must agree (`scan`, and `inspect` and
+/// `convert` with `--audio`).
+#[derive(Args, Debug)]
+struct AlignmentArgs {
+    /// Largest relative difference |audio / motion − 1| between the audio's
+    /// and the motion's durations that is kept (windows are then cut only
+    /// over the overlap); beyond it the frame rate is repaired, or the
+    /// recording skipped.
+    #[arg(long, value_name = "F", default_value_t = AlignmentConfig::default().tolerance, value_parser = positive("tolerance"))]
+    duration_tolerance: f64,
+    /// Skip a recording whose motion and audio disagree instead of
+    /// repairing its frame rate.
+    #[arg(long)]
+    strict_fps: bool,
+}
+
+/// The duration of the WAV at `path` (`--audio`), read from its header.
+fn audio_seconds(path: &std::path::Path) -> anyhow::Result<f64> {
+    Ok(gestadapt_formats::wav::wav_info(path)?.duration_s())
+}
+
+impl AlignmentArgs {
+    fn config(&self) -> AlignmentConfig {
+        AlignmentConfig {
+            tolerance: self.duration_tolerance,
+            strict_fps: self.strict_fps,
+        }
     }
 }
 
@@ -210,6 +246,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::CheckRepresentation(args) => check_representation::run(args),
         Command::Synth(args) => synth::run(args),
         Command::Scan(args) => scan::run(args),
+        Command::Audit(args) => audit::run(args),
         Command::Split(args) => split::run(args),
         Command::Build(args) => build::run(args),
         Command::Merge(args) => build::run_merge(args),

@@ -6,9 +6,10 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use clap::Args;
+use gestadapt_dataset::alignment::Action;
 use gestadapt_dataset::scan::{scan, Scan, ScanConfig, Status};
 
-use super::{find_spec, print_json};
+use super::{find_spec, print_json, AlignmentArgs};
 
 #[derive(Args, Debug)]
 pub struct ScanArgs {
@@ -22,9 +23,8 @@ pub struct ScanArgs {
     /// The scan table to write.
     #[arg(long, value_name = "FILE.csv")]
     out: PathBuf,
-    /// Skip recordings whose audio covers less than this share of the motion.
-    #[arg(long, value_name = "F", default_value_t = ScanConfig::default().min_audio_coverage, value_parser = super::positive("share"))]
-    min_audio_coverage: f64,
+    #[command(flatten)]
+    alignment: AlignmentArgs,
     /// Print the summary as JSON on stdout.
     #[arg(long)]
     json: bool,
@@ -33,7 +33,7 @@ pub struct ScanArgs {
 pub fn run(args: ScanArgs) -> anyhow::Result<()> {
     let spec = find_spec(&args.corpus)?;
     let config = ScanConfig {
-        min_audio_coverage: args.min_audio_coverage,
+        alignment: args.alignment.config(),
     };
     let found = run_scan(&spec, &args.root, &config)?;
     gestadapt_dataset::table::write(&found.rows, &args.out)?;
@@ -74,7 +74,7 @@ fn ok_hours(found: &Scan) -> f64 {
         .iter()
         .filter(|r| r.status == Status::Ok)
         .filter_map(|r| r.duration_s)
-        .sum();
+        .fold(0.0, |sum, s| sum + s);
     seconds / 3600.0
 }
 
@@ -87,9 +87,21 @@ pub fn summary(corpus: &str, found: &Scan) -> serde_json::Value {
         .filter(|r| r.status != Status::Ok)
         .map(|r| serde_json::json!({"id": r.id, "status": r.status, "reason": r.reason}))
         .collect();
+    let actions: serde_json::Map<String, serde_json::Value> = Action::ALL
+        .iter()
+        .map(|a| (a.name().to_string(), actions(found, *a).into()))
+        .collect();
+    let repaired: Vec<_> = found
+        .rows
+        .iter()
+        .filter(|r| r.action == Some(Action::Repaired))
+        .map(|r| serde_json::json!({"id": r.id, "fps": r.fps, "declared_fps": r.declared_fps, "reason": r.reason}))
+        .collect();
     serde_json::json!({
         "corpus": corpus,
         "ok": found.count(Status::Ok),
+        "actions": actions,
+        "repaired": repaired,
         "skipped": found.count(Status::Skipped),
         "stray": found.count(Status::Stray),
         "hours": hours,
@@ -98,15 +110,33 @@ pub fn summary(corpus: &str, found: &Scan) -> serde_json::Value {
     })
 }
 
+/// Recordings the alignment check gave `action`.
+fn actions(found: &Scan, action: Action) -> usize {
+    found
+        .rows
+        .iter()
+        .filter(|r| r.action == Some(action))
+        .count()
+}
+
 pub fn print_summary(found: &Scan, out: &std::path::Path) {
     let hours = ok_hours(found);
     println!(
-        "{} recordings ok ({hours:.2} h), {} skipped, {} stray files -> {}",
+        "{} recordings ok ({hours:.2} h; {} trimmed to their audio, {} repaired), {} skipped, {} stray files -> {}",
         found.count(Status::Ok),
+        actions(found, Action::Trimmed),
+        actions(found, Action::Repaired),
         found.count(Status::Skipped),
         found.count(Status::Stray),
         out.display()
     );
+    for row in found
+        .rows
+        .iter()
+        .filter(|r| r.action == Some(Action::Repaired))
+    {
+        println!("  repaired {}: {}", row.id, row.reason);
+    }
     for row in found.rows.iter().filter(|r| r.status != Status::Ok) {
         let status = if row.status == Status::Skipped {
             "skipped"

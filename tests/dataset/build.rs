@@ -20,7 +20,7 @@ fn run_build(scans: &[PathBuf], split: &Path, model: &Path, out: &Path, extra: &
     gestadapt(&args)
 }
 
-fn build_json(out: &Path) -> BuildJson {
+pub fn build_json(out: &Path) -> BuildJson {
     serde_json::from_str(&std::fs::read_to_string(out.join("build.json")).unwrap()).unwrap()
 }
 
@@ -340,7 +340,7 @@ for f in sorted(glob.glob(sys.argv[1] + '/*/shard-*.parquet')):
 }
 
 /// The start frames of each recording's windows, over both splits.
-fn starts(out: &Path) -> std::collections::BTreeMap<String, Vec<i32>> {
+pub fn starts(out: &Path) -> std::collections::BTreeMap<String, Vec<i32>> {
     let mut starts = std::collections::BTreeMap::<String, Vec<i32>>::new();
     for entry in build_json(out).shards {
         let path = out.join(&entry.path);

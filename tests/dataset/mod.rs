@@ -1,5 +1,6 @@
 //! The dataset: loaders on real samples, scan, split, build and the shard contract.
 
+pub mod alignment;
 pub mod build;
 pub mod bvh_export;
 pub mod representation;

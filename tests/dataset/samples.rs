@@ -109,7 +109,7 @@ fn beat_sample_at_15_fps_keeps_every_line_and_warns_about_the_header() {
     assert!(take
         .warnings
         .iter()
-        .any(|w| w.contains("using 15 fps from --fps")));
+        .any(|w| w.contains("using 15 fps from the caller (--fps, or a scan's repair)")));
     // Without --fps the header's 120 fps decimates ÷8.
     let take = load(&path, &spec, None).unwrap();
     assert_eq!(take.frame_rate.effective, 120.0);

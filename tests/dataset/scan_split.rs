@@ -7,6 +7,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
+use gestadapt_dataset::alignment::Action;
 use gestadapt_dataset::scan::{Row, Status};
 use gestadapt_dataset::spec::layout::OfficialLabel;
 use gestadapt_dataset::split::{Side, SplitRow};
@@ -225,7 +226,8 @@ fn strays_missing_and_short_audio_are_listed_and_the_rest_scanned() {
         status(&format!("{prefix}/3/3_solomon_0_2_2")),
         (
             Status::Skipped,
-            "audio covers 1.00 s of 24.00 s of motion (4 %, below 90 %)"
+            "1.00 s of audio against 24.00 s of motion (2880 data lines at 120 fps), beyond the 10 % tolerance; \
+             rates tried (15, 20, 24, 25, 30, 50, 60, 100, 120 fps): none makes the data lines last as long as the audio"
         )
     );
     assert_eq!(
@@ -248,7 +250,7 @@ fn strays_missing_and_short_audio_are_listed_and_the_rest_scanned() {
         (Some(1), Some(3), Some(3))
     );
 
-    // A lower coverage threshold takes the short one in.
+    // A looser tolerance takes the short one in, trimmed to its second.
     let (summary, _) = {
         let o = gestadapt(&[
             "scan",
@@ -258,13 +260,14 @@ fn strays_missing_and_short_audio_are_listed_and_the_rest_scanned() {
             path_str(&beat),
             "--out",
             path_str(&out),
-            "--min-audio-coverage",
-            "0.04",
+            "--duration-tolerance",
+            "0.96",
             "--json",
         ]);
         (json(&o), ())
     };
     assert_eq!(summary["ok"], 2);
+    assert_eq!(summary["actions"]["trimmed"], 1);
 
     // The wrong folder as root: every file a stray, and a hint.
     let (summary, rows) = scan("zeggs", &dir.path().join("zeggs/clean"), &out);
@@ -439,11 +442,15 @@ fn fake_scan(path: &Path, corpus: &str, n: usize, mirrored: bool) {
             corpus: corpus.into(),
             speaker: format!("speaker_{}", i % 7),
             status: Status::Ok,
+            action: Some(Action::Ok),
             reason: String::new(),
             official_split: None,
             fps: Some(30.0),
+            declared_fps: Some(30.0),
             frames: Some(3000),
+            declared_frames: Some(3000.0),
             duration_s: Some(100.0),
+            declared_s: Some(100.0),
             segments: Some(1),
             audio_rate_hz: Some(16_000),
             audio_channels: Some(1),
@@ -815,9 +822,12 @@ fn real_beat_and_zeggs_files_scan_in_a_release_tree() {
     );
     assert_eq!(rows.len(), 1);
     let row = &rows[0];
+    // The sample's header claims 7669 frames at 120 fps over 957 data
+    // lines; its WAV shows the lines are 15 fps (dataset::alignment has
+    // the whole case).
     assert_eq!(row.status, Status::Ok, "{}", row.reason);
-    // The sample's header claims 7669 frames at 120 fps over 957 data lines.
-    assert_eq!((row.fps, row.frames), (Some(120.0), Some(957)));
+    assert_eq!(row.action, Some(Action::Repaired), "{}", row.reason);
+    assert_eq!((row.fps, row.frames), (Some(15.0), Some(957)));
     assert!(row.warnings.contains("7669"), "{}", row.warnings);
     assert_eq!(
         row.official_split,

@@ -79,6 +79,7 @@ fn report_of(id: &str, split: &str, windows: u64, funnel: Funnel) -> RecordingRe
         stamp: "test".into(),
         frames: 15 * 3600,
         audio_samples: 16_000 * 3600,
+        repaired_fps: None,
         funnel: Funnel {
             kept: windows,
             ..funnel

@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 
+use crate::alignment::{self, Alignment, AlignmentConfig, Claims};
 use crate::resample::FrameRate;
 use crate::skeleton::JOINT_NAMES;
 use crate::source::{LoadError, Source};
@@ -32,6 +33,9 @@ pub struct Inspection {
     pub frames: u64,
     pub declared_frames: Option<f64>,
     pub duration_s: f64,
+    /// The duration the file claims apart from its data lines (a BVH's
+    /// `Frames:` × `Frame Time:`, a TED clip's end − start time).
+    pub declared_s: Option<f64>,
     pub frames_15hz: u64,
     /// Contiguous parts (more than one when missing frames split the source).
     pub segments: usize,
@@ -53,6 +57,24 @@ pub struct Inspection {
     /// Includes a warning when the file's `gender` names another body
     /// model than the SMPL-X model in use.
     pub warnings: Vec<String>,
+    /// The check against an audio file, when one was given (see
+    /// [`Inspection::align`]).
+    pub alignment: Option<Alignment>,
+}
+
+impl Inspection {
+    /// Checks this recording's motion against `audio_s` seconds of audio,
+    /// as `scan` does.
+    pub fn align(&self, audio_s: f64, config: &AlignmentConfig) -> Alignment {
+        let name = self.file.file_name().unwrap_or_default().to_string_lossy();
+        let claims = Claims {
+            frame_rate: self.fps,
+            data_frames: self.frames,
+            declared_s: self.declared_s,
+            file_name_fps: alignment::fps_in_name(&name),
+        };
+        alignment::check(&claims, audio_s, config)
+    }
 }
 
 /// Why a recording cannot be inspected.
@@ -118,6 +140,7 @@ pub fn inspect(
         frames: summary.source_frames,
         declared_frames: summary.declared_frames,
         duration_s: summary.source_frames as f64 / summary.frame_rate.effective,
+        declared_s: summary.declared_s,
         frames_15hz: summary.frames_15hz,
         segments: summary.segments,
         source_joints: summary.source_joints.len(),
@@ -129,6 +152,7 @@ pub fn inspect(
         unmapped_source_joints,
         text_members: summary.text,
         warnings: summary.warnings,
+        alignment: None,
     })
 }
 

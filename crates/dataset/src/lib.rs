@@ -8,13 +8,15 @@
 //! ([`spec`], [`smplx`] for the SMPL-X body model); [`features`] encodes them into
 //! the 123-D representation, which [`motion_file`] stores, [`check`] measures
 //! and [`unified_bvh`] writes as BVH. [`inspect`], [`scan`] and [`split`] list
-//! and split the releases; [`build`] cuts windows into shards, with the speech
+//! and split the releases, [`alignment`] deciding whether a recording's motion
+//! and audio agree (and repairing a wrong frame rate); [`build`] cuts windows into shards, with the speech
 //! of each window from [`audio`]. [`shard`] is the contract the shards'
 //! consumers read them by (window shape, schema, `build.json`, the reader);
 //! [`checksum`] the sha256 sums that tie a build to its inputs. [`metrics`] and [`workspace`] hold the
 //! motion figures and the wrist boxes every stage shares; [`rng`] the seeded
 //! random stream; [`table`] and [`parquet_file`] the CSV and Parquet helpers.
 
+pub mod alignment;
 pub mod audio;
 pub mod build;
 pub mod check;

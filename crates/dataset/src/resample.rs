@@ -63,7 +63,7 @@ impl FrameRate {
             return None;
         }
         let source = match self.source {
-            FpsSource::CommandLine => "--fps",
+            FpsSource::CommandLine => "the caller (--fps, or a scan's repair)",
             FpsSource::Header => "the header",
             FpsSource::CorpusDefault => "the corpus default",
         };
@@ -149,7 +149,7 @@ mod tests {
         assert_eq!(r.header, Some(120.0));
         assert_eq!(
             r.disagreement().unwrap(),
-            "the header's frame time says 120.000 fps and the corpus default is 120 fps; using 15 fps from --fps"
+            "the header's frame time says 120.000 fps and the corpus default is 120 fps; using 15 fps from the caller (--fps, or a scan's repair)"
         );
         let r = FrameRate::resolve(None, Some(1.0 / 0.0333), 60.0);
         assert_eq!((r.effective, r.source), (30.0, FpsSource::Header));

@@ -7,8 +7,9 @@
 //! audio is. Each recording is read as far as its [`Source`] summary reads
 //! it (headers and frame counts, no conversion), so a file that will not load is found here,
 //! listed as skipped with the reason, and the rest of the scan goes on. A
-//! recording with no audio, or audio that covers too little of its motion,
-//! is skipped too.
+//! recording with no audio is skipped too, and [`alignment`] decides what
+//! becomes of one whose motion and audio last differently: trimmed to the
+//! overlap, built at a repaired frame rate, or skipped.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::io;
@@ -17,6 +18,7 @@ use std::path::{Path, PathBuf};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use crate::alignment::{self, Action, AlignmentConfig, Claims};
 use crate::audio;
 use crate::source::Source;
 use crate::spec::layout::{AudioSource, Fields, Layout, OfficialLabel, OfficialSplit};
@@ -24,19 +26,10 @@ use crate::spec::CorpusSpec;
 use crate::table::TableError;
 
 /// How to scan.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct ScanConfig {
-    /// A recording whose audio is shorter than this share of its motion is
-    /// skipped.
-    pub min_audio_coverage: f64,
-}
-
-impl Default for ScanConfig {
-    fn default() -> Self {
-        ScanConfig {
-            min_audio_coverage: 0.9,
-        }
-    }
+    /// How closely each recording's motion and audio must agree.
+    pub alignment: AlignmentConfig,
 }
 
 /// What became of a file.
@@ -64,12 +57,32 @@ pub struct Row {
     pub corpus: String,
     pub speaker: String,
     pub status: Status,
+    /// What the alignment check decided (`skipped` for every skipped
+    /// recording); empty for a stray.
+    #[serde(default)]
+    pub action: Option<Action>,
+    /// Why a row is not plainly ok: skipped, stray, trimmed or repaired.
     pub reason: String,
     /// What the corpus's own split says (`val` counts as train).
     pub official_split: Option<OfficialLabel>,
+    /// The frame rate the build reads the motion at (the repaired one for
+    /// a repaired recording).
     pub fps: Option<f64>,
+    /// The rate the file itself claims (a BVH's frame time, an SMPL-X
+    /// file's `mocap_frame_rate`, a TED clip's `framerate`).
+    #[serde(default)]
+    pub declared_fps: Option<f64>,
+    /// Data lines (frames) in the file.
     pub frames: Option<u64>,
+    /// The frame count the file's header claims.
+    #[serde(default)]
+    pub declared_frames: Option<f64>,
+    /// `frames / fps`.
     pub duration_s: Option<f64>,
+    /// The duration the file claims apart from its data lines (a BVH's
+    /// `Frames:` × `Frame Time:`, a TED clip's end − start time).
+    #[serde(default)]
+    pub declared_s: Option<f64>,
     /// Contiguous parts of the motion (more than one where frames are missing).
     pub segments: Option<usize>,
     pub audio_rate_hz: Option<u32>,
@@ -86,6 +99,14 @@ pub struct Row {
 }
 
 impl Row {
+    /// The frame rate a build must force on the motion: the repaired one,
+    /// or `None` to read it as its file and corpus say.
+    pub fn repaired_fps(&self) -> Option<f64> {
+        (self.action == Some(Action::Repaired))
+            .then_some(self.fps)
+            .flatten()
+    }
+
     /// A row with nothing known yet but its motion file's size.
     pub fn new(id: String, corpus: &str, status: Status, motion: PathBuf) -> Row {
         Row {
@@ -93,11 +114,15 @@ impl Row {
             corpus: corpus.to_string(),
             speaker: String::new(),
             status,
+            action: None,
             reason: String::new(),
             official_split: None,
             fps: None,
+            declared_fps: None,
             frames: None,
+            declared_frames: None,
             duration_s: None,
+            declared_s: None,
             segments: None,
             audio_rate_hz: None,
             audio_channels: None,
@@ -282,6 +307,7 @@ fn recording(
     };
     let skip = |mut row: Row, reason: String, warnings: Vec<String>| {
         row.status = Status::Skipped;
+        row.action = Some(Action::Skipped);
         row.reason = reason;
         row.warnings = warnings.join("; ");
         row
@@ -299,14 +325,17 @@ fn recording(
         AudioSource::Embedded(_) => (None, String::new()),
     };
 
-    match Source::open(&motion, spec, None).and_then(|mut source| source.summary()) {
+    let claims = match Source::open(&motion, spec, None).and_then(|mut source| source.summary()) {
         Ok(found) => {
             let fps = found.frame_rate.effective;
             row.fps = Some(fps);
+            row.declared_fps = found.frame_rate.header;
             row.frames = Some(found.source_frames);
+            row.declared_frames = found.declared_frames;
             row.duration_s = Some(found.source_frames as f64 / fps);
+            row.declared_s = found.declared_s;
             row.segments = Some(found.segments);
-            warnings.extend(found.warnings);
+            warnings.extend(found.warnings.iter().cloned());
             if !found.joints_missing.is_empty() {
                 let names: Vec<String> = found
                     .joints_missing
@@ -316,9 +345,10 @@ fn recording(
                 let reason = format!("joints missing: {}", names.join(", "));
                 return (skip(row, reason, warnings), claimed);
             }
+            Claims::of(&found, &motion)
         }
         Err(e) => return (skip(row, e.to_string(), warnings), claimed),
-    }
+    };
 
     let audio = match (&layout.audio, &claimed) {
         (AudioSource::Files(_), None) => return (skip(row, no_audio, warnings), None),
@@ -346,19 +376,14 @@ fn recording(
         Err(reason) => return (skip(row, format!("audio: {reason}"), warnings), claimed),
     }
 
-    let (audio_s, duration_s) = (row.audio_s.unwrap_or(0.0), row.duration_s.unwrap_or(0.0));
-    if audio_s < config.min_audio_coverage * duration_s {
-        let reason = if audio_s == 0.0 {
-            "no audio (the audio is empty)".to_string()
-        } else {
-            format!(
-                "audio covers {audio_s:.2} s of {duration_s:.2} s of motion ({:.0} %, below {:.0} %)",
-                100.0 * audio_s / duration_s,
-                100.0 * config.min_audio_coverage
-            )
-        };
-        return (skip(row, reason, warnings), claimed);
+    let checked = alignment::check(&claims, row.audio_s.unwrap_or(0.0), &config.alignment);
+    row.fps = Some(checked.fps);
+    row.duration_s = Some(checked.motion_s);
+    if checked.action == Action::Skipped {
+        return (skip(row, checked.reason, warnings), claimed);
     }
+    row.action = Some(checked.action);
+    row.reason = checked.reason;
     row.warnings = warnings.join("; ");
     (row, claimed)
 }

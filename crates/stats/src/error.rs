@@ -20,6 +20,8 @@ pub enum StatsError {
         #[source]
         source: parquet::errors::ParquetError,
     },
+    #[error(transparent)]
+    Table(#[from] gestadapt_dataset::table::TableError),
     #[error("{0}")]
     Shape(String),
     #[error(transparent)]

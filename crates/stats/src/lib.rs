@@ -11,8 +11,10 @@
 //! files; [`report`] holds the report's types and writes `report.md`,
 //! `report.json` and the figures through [`gestadapt_pictures::plot`];
 //! [`config`] and [`error`] are the settings and the errors; [`compare`]
-//! compares two builds.
+//! compares two builds; [`audit`] reports what the scans decided about each
+//! recording's motion and audio, before a build.
 
+pub mod audit;
 pub mod compare;
 pub mod config;
 pub mod coverage;

@@ -227,11 +227,12 @@ impl From<serde_json::Error> for BuildError {
     }
 }
 
-/// What the config, code version and a corpus's model amount to: a spill
-/// made under another stamp is rebuilt.
-fn stamp(config: &BuildConfig, model: Option<&String>) -> String {
+/// What the config, code version, a corpus's model and a repaired frame
+/// rate amount to: a spill made under another stamp is rebuilt.
+fn stamp(config: &BuildConfig, model: Option<&String>, repaired_fps: Option<f64>) -> String {
     let text = serde_json::json!({
         "config": config,
+        "repaired_fps": repaired_fps,
         "version": env!("CARGO_PKG_VERSION"),
         "build_schema": BUILD_SCHEMA,
         "shard_schema": crate::shard::SCHEMA_VERSION,
@@ -299,6 +300,7 @@ fn up_to_date(
             };
             let audio = row.audio.as_ref().unwrap_or(&row.motion);
             listed.split == *side
+                && listed.repaired_fps == row.repaired_fps()
                 && file_sha256(&row.motion).is_ok_and(|s| s == listed.motion_sha256)
                 && file_sha256(audio).is_ok_and(|s| s == listed.audio_sha256)
         })
@@ -390,7 +392,7 @@ pub fn build(
                     split: side,
                     spec,
                 };
-                let stamp = stamp(config, plan.models.get(&row.corpus));
+                let stamp = stamp(config, plan.models.get(&row.corpus), row.repaired_fps());
                 let result = recording::build(&job, &spill_dir, config, &stamp);
                 let bytes = row.motion_bytes.unwrap_or(0) + row.audio_bytes.unwrap_or(0);
                 let windows = result.as_ref().map_or(0, |(r, _)| r.funnel.kept);
@@ -656,6 +658,7 @@ fn summarise(
                     audio_s: r.audio_s(),
                     overlap_s: r.motion_s().min(r.audio_s()),
                     trimmed_s: (r.motion_s() - r.audio_s()).max(0.0),
+                    repaired_fps: r.repaired_fps,
                 })
                 .collect(),
         },

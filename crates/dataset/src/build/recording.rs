@@ -40,6 +40,8 @@ pub struct RecordingReport {
     pub frames: u64,
     /// 16 kHz samples of its audio.
     pub audio_samples: u64,
+    /// The frame rate the scan repaired the motion to, when it did.
+    pub repaired_fps: Option<f64>,
     pub funnel: Funnel,
 }
 
@@ -119,7 +121,7 @@ pub fn build(
         }
     }
 
-    let takes = source::load_segments(&row.motion, job.spec, None)
+    let takes = source::load_segments(&row.motion, job.spec, row.repaired_fps())
         .map_err(|e| skip(SkipReason::Motion, e.to_string()))?;
     let length = takes
         .iter()
@@ -151,6 +153,7 @@ pub fn build(
         stamp: stamp.to_string(),
         frames: length as u64,
         audio_samples: audio_16k.len() as u64,
+        repaired_fps: row.repaired_fps(),
         funnel: Funnel::default(),
     };
     write_spill(&path, &timeline, &audio_16k, config, &mut report)

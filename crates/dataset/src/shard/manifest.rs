@@ -14,7 +14,7 @@ use crate::shard::config::BuildConfig;
 /// gave each skipped recording a [`SkipReason`] and its detail, and each
 /// summary `skipped_by_reason`; version 3 added the `audio_ended` drop and
 /// each input recording's motion, audio and overlap seconds.
-pub const BUILD_SCHEMA: &str = "gestadapt.build/3";
+pub const BUILD_SCHEMA: &str = "gestadapt.build/4";
 
 /// `build.json`: only what the inputs and config determine.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -51,6 +51,8 @@ pub struct InputRecording {
     pub overlap_s: f64,
     /// Seconds of motion after the audio ends, which no window uses.
     pub trimmed_s: f64,
+    /// The frame rate the scan repaired the motion to, when it did.
+    pub repaired_fps: Option<f64>,
 }
 
 /// A `build.json` that cannot be read.
@@ -208,7 +210,7 @@ mod tests {
         let error = BuildJson::read(dir.path()).unwrap_err().to_string();
         assert!(
             error.ends_with(
-                "build.json: schema `gestadapt.build/1`, but this gestadapt reads `gestadapt.build/3`: rebuild it with this version"
+                "build.json: schema `gestadapt.build/1`, but this gestadapt reads `gestadapt.build/4`: rebuild it with this version"
             ),
             "{error}"
         );

@@ -77,6 +77,10 @@ impl BvhSource {
             frame_rate: self.frame_rate,
             source_frames,
             declared_frames: header.declared_frames,
+            declared_s: header
+                .declared_frames
+                .zip(header.frame_time_s)
+                .map(|(frames, time)| frames * time),
             frames_15hz: Schedule::new(self.frame_rate.effective).output_frames(source_frames),
             segments: 1,
             source_joints: header

@@ -113,6 +113,9 @@ pub struct Summary {
     pub source_frames: u64,
     /// The header's frame count, when it has one.
     pub declared_frames: Option<f64>,
+    /// The duration the file gives apart from its data lines: a BVH
+    /// header's `Frames:` × `Frame Time:`, a TED clip's end − start time.
+    pub declared_s: Option<f64>,
     /// Frames the conversion gives at 15 Hz, over all segments.
     pub frames_15hz: u64,
     /// Contiguous parts (more than one when missing frames split the source).

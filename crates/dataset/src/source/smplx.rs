@@ -387,6 +387,7 @@ impl SmplxSource {
             frame_rate: self.frame_rate,
             source_frames: self.frames as u64,
             declared_frames: None,
+            declared_s: None,
             frames_15hz: Schedule::new(self.frame_rate.effective).output_frames(self.frames as u64),
             segments: 1,
             source_joints: JOINT_NAMES.iter().map(|n| n.to_string()).collect(),

@@ -55,6 +55,8 @@ pub(super) struct TedSource {
     values: Vec<f64>,
     frames: usize,
     frame_rate: FrameRate,
+    /// `end_time − start_time`, when the export has both and they are in order.
+    clip_s: Option<f64>,
     /// Each segment's source frames (inclusive) and its 15 Hz grid points
     /// (inclusive), for the runs of detected frames that reach a grid point.
     segments: Vec<Segment>,
@@ -105,11 +107,23 @@ impl TedSource {
         }
         let frame_rate = FrameRate::resolve(fps, Some(framerate), spec.default_fps);
         let source_fps = frame_rate.effective;
+        let mut warnings: Vec<String> = frame_rate.disagreement().into_iter().collect();
+        let clip_s = if npz.contains("start_time") && npz.contains("end_time") {
+            let start = scalar_f64(path, &npz.read("start_time")?, "start_time")?;
+            let end = scalar_f64(path, &npz.read("end_time")?, "end_time")?;
+            if end <= start {
+                warnings.push(format!(
+                    "end_time {end} is not after start_time {start}; the clip's duration is unknown"
+                ));
+            }
+            (end > start).then_some(end - start)
+        } else {
+            None
+        };
         let present: Vec<bool> = (0..frames)
             .map(|k| values[129 * k..129 * (k + 1)].iter().any(|v| *v != 0.0))
             .collect();
         let runs = runs_of_true(&present);
-        let mut warnings: Vec<String> = frame_rate.disagreement().into_iter().collect();
         let missing = present.iter().filter(|p| !**p).count();
         if missing > 0 {
             warnings.push(format!(
@@ -142,6 +156,7 @@ impl TedSource {
             values,
             frames,
             frame_rate,
+            clip_s,
             segments,
             warnings,
         })
@@ -152,6 +167,7 @@ impl TedSource {
             frame_rate: self.frame_rate,
             source_frames: self.frames as u64,
             declared_frames: None,
+            declared_s: self.clip_s,
             frames_15hz: self
                 .segments
                 .iter()
