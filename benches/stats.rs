@@ -128,6 +128,7 @@ fn reports(windows: u64) -> Vec<RecordingReport> {
                 stamp: "bench".into(),
                 frames: kept * 10 + 38,
                 audio_samples: (kept * 10 + 38) * 16_000 / 15,
+                repaired_fps: None,
                 funnel: Funnel {
                     candidates: kept * 2,
                     silence: kept / 2,

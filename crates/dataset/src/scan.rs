@@ -526,4 +526,18 @@ mod tests {
         assert_eq!(without_extension("x.tar.gz"), "x.tar");
         assert_eq!(without_extension("a/.hidden"), "a/.hidden");
     }
+
+    #[test]
+    fn a_version_1_table_reads_with_no_action_and_no_repair() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("v1.csv");
+        let v1 =
+            "id,group,corpus,speaker,status,reason,official_split,fps,frames,duration_s,segments,\
+audio_rate_hz,audio_channels,audio_s,motion_bytes,audio_bytes,motion,audio,warnings\n\
+beat/a,beat/a,beat,2_scott,ok,,test,120.0,7200,60.0,1,16000,1,60.0,10,20,/d/a.bvh,/d/a.wav,\n";
+        std::fs::write(&path, v1).unwrap();
+        let rows: Vec<Row> = crate::table::read(&path).unwrap();
+        assert_eq!((rows[0].action, rows[0].declared_fps), (None, None));
+        assert_eq!((rows[0].fps, rows[0].repaired_fps()), (Some(120.0), None));
+    }
 }
