@@ -12,6 +12,7 @@ use std::path::{Path, PathBuf};
 use serde::Serialize;
 
 use crate::error::StatsError;
+use crate::report::q;
 use crate::tables::Quantiles;
 use gestadapt_dataset::alignment::Action;
 use gestadapt_dataset::scan::{Row, Status};
@@ -233,10 +234,6 @@ fn clamped_log2(ratio: f64) -> f64 {
     ratio.log2().clamp(-LOG2_RANGE, LOG2_RANGE)
 }
 
-fn optional(v: Option<f64>, digits: usize) -> String {
-    v.map_or("–".to_string(), |v| format!("{v:.digits$}"))
-}
-
 /// `audit.md`: the totals, then every recording not plainly ok.
 pub fn markdown(audit: &Audit) -> String {
     let mut md = String::from("# Corpus audit\n\n");
@@ -263,11 +260,11 @@ pub fn markdown(audit: &Audit) -> String {
             n(Action::Skipped),
             c.stray,
             c.motion_h,
-            optional(c.ratio.p5, 3),
-            optional(c.ratio.p50, 3),
-            optional(c.ratio.p95, 3),
-            optional(c.ratio_min, 3),
-            optional(c.ratio_max, 3),
+            q(c.ratio.p5, 3),
+            q(c.ratio.p50, 3),
+            q(c.ratio.p95, 3),
+            q(c.ratio_min, 3),
+            q(c.ratio_max, 3),
         )
     };
     for (name, c) in &audit.corpora {
@@ -295,11 +292,11 @@ pub fn markdown(audit: &Audit) -> String {
             md.push_str(&format!(
                 "| {} | {} | {} | {} | {} | {} | {} |\n",
                 e.id,
-                optional(e.motion_s, 2),
-                optional(e.audio_s, 2),
-                optional(e.ratio, 3),
-                optional(e.declared_fps, 3),
-                optional(e.fps, 3),
+                q(e.motion_s, 2),
+                q(e.audio_s, 2),
+                q(e.ratio, 3),
+                q(e.declared_fps, 3),
+                q(e.fps, 3),
                 e.reason.replace('|', "\\|")
             ));
         }

@@ -446,7 +446,8 @@ fn funnel(md: &mut String, r: &Report) {
     );
 }
 
-fn q(v: Option<f64>, digits: usize) -> String {
+/// A table cell: `v` with `digits` decimals, or `–` when there is none.
+pub(crate) fn q(v: Option<f64>, digits: usize) -> String {
     v.map_or("–".to_string(), |v| format!("{v:.digits$}"))
 }
 
