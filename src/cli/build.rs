@@ -12,6 +12,7 @@ use gestadapt_dataset::build::{build, merge, BuildOptions, Finished, Outcome, Pa
 use gestadapt_dataset::shard::config::BuildConfig;
 use gestadapt_dataset::shard::manifest::BuildJson;
 
+use super::lock::OutputLock;
 use super::{print_json, UsageError};
 
 #[derive(Args, Debug)]
@@ -122,6 +123,7 @@ pub fn run(args: BuildArgs) -> anyhow::Result<()> {
         part: args.part,
         smplx_models: smplx_models(&args.smplx_model),
     };
+    let _lock = OutputLock::acquire(&args.out, "build")?;
     let outcome = run_build(&args.scan, &args.split, &args.out, &options)?;
     report(
         &outcome,
@@ -133,6 +135,7 @@ pub fn run(args: BuildArgs) -> anyhow::Result<()> {
 }
 
 pub fn run_merge(args: MergeArgs) -> anyhow::Result<()> {
+    let _lock = OutputLock::acquire(&args.out, "merge")?;
     let outcome = merge(&args.parts, &args.out, args.jobs.map(usize::from)).map_err(usage)?;
     report(&outcome, &args.out, args.json, args.strict, false)
 }

@@ -21,6 +21,7 @@ use gestadapt_dataset::spec::CorpusSpec;
 use gestadapt_dataset::split::SplitConfig;
 use gestadapt_synth::{synthesise_bvh_corpora, synthesise_smplx_corpora, SynthConfig};
 
+use super::lock::OutputLock;
 use super::synth::SYNTHETIC_MODEL;
 
 /// The demo corpora hold one to four recordings each: at the paper's 5 %
@@ -99,6 +100,7 @@ fn up_to_date(output: &Path, inputs: &[PathBuf]) -> bool {
 
 pub fn run(args: DemoArgs) -> anyhow::Result<()> {
     let out = &args.out;
+    let _lock = OutputLock::acquire(out, "demo")?;
     let corpora = out.join("corpora");
     // Written last by the synth stage: the corpora are complete.
     let synth_done = corpora.join("synth.json");

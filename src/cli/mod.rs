@@ -8,6 +8,7 @@ mod convert;
 mod demo;
 mod eval;
 mod inspect;
+mod lock;
 mod render;
 mod retarget;
 mod sample;
@@ -26,6 +27,7 @@ use clap::{Args, Parser, Subcommand};
 use gestadapt_dataset::alignment::AlignmentConfig;
 use gestadapt_dataset::inspect::InspectError;
 use gestadapt_dataset::spec::{CorpusSpec, SpecError};
+use gestadapt_formats::limits::Limits;
 
 /// Co-speech gesture corpora on one skeleton: reads native recordings (BEAT,
 /// Trinity and ZEGGS BVH takes, SHOW and Streamer pickles, BEAT2 npz,
@@ -42,6 +44,11 @@ pub struct Cli {
     /// Only errors on stderr.
     #[arg(short, long, global = true)]
     quiet: bool,
+    /// Raise or lower one of the caps that inputs are checked against, for
+    /// this run (repeatable), e.g. `--limit max_duration_s=86400`; the caps
+    /// and their defaults are in docs/cli.md#limits.
+    #[arg(long = "limit", value_name = "NAME=VALUE", global = true)]
+    limits: Vec<String>,
 }
 
 impl Cli {
@@ -240,6 +247,11 @@ fn print_json(value: &impl serde::Serialize) -> anyhow::Result<()> {
 
 /// Runs the parsed command.
 pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
+    let limits = Limits::default()
+        .with_overrides(&cli.limits)
+        .map_err(UsageError)?;
+    // Nothing has read the limits yet, so this is the first and only set.
+    let _ = gestadapt_formats::limits::set(limits);
     match cli.command {
         Command::Inspect(args) => inspect::run(args),
         Command::Convert(args) => convert::run(args),

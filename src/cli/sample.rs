@@ -18,6 +18,7 @@ use gestadapt_learning::sample::{
 };
 use serde::Serialize;
 
+use super::lock::OutputLock;
 use super::{print_json, UsageError};
 
 /// The files `sample` writes into `--out`.
@@ -113,6 +114,7 @@ pub struct Summary {
 }
 
 pub fn run(args: SampleArgs) -> anyhow::Result<()> {
+    let _lock = OutputLock::acquire(&args.out, "sample")?;
     let summary = run_sampling(&args)?;
     if args.json {
         print_json(&summary)?;

@@ -9,6 +9,7 @@ use gestadapt_dataset::shard::reader::ReaderError;
 use gestadapt_learning::model::config::{Config, Representation};
 use gestadapt_learning::train::{train, Event, TrainError, TrainOptions};
 
+use super::lock::OutputLock;
 use super::{print_json, UsageError};
 
 #[derive(Args, Debug)]
@@ -114,6 +115,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     let (Some(shards), Some(out)) = (args.shards.clone(), args.out.clone()) else {
         unreachable!("clap requires --shards and --out without --print-config")
     };
+    let _lock = OutputLock::acquire(&out, "train")?;
     let options = TrainOptions {
         shards,
         out,

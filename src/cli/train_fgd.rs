@@ -8,6 +8,7 @@ use clap::Args;
 use gestadapt_dataset::shard::reader::ReaderError;
 use gestadapt_learning::fgd::train::{train, Event, FgdConfig, FgdError, Outcome, TrainOptions};
 
+use super::lock::OutputLock;
 use super::{print_json, UsageError};
 
 #[derive(Args, Debug)]
@@ -66,6 +67,7 @@ pub fn run(args: TrainFgdArgs) -> anyhow::Result<()> {
     let (Some(shards), Some(out)) = (args.shards.clone(), args.out.clone()) else {
         unreachable!("clap requires --shards and --out without --print-config")
     };
+    let _lock = OutputLock::acquire(&out, "train-fgd")?;
     let outcome = run_training(&TrainOptions {
         shards,
         out,

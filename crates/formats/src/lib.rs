@@ -6,11 +6,14 @@
 //! `.npy`/`.npz` archives, all into the n-d [`array`]s they hold; [`wav`]
 //! RIFF/WAVE audio; [`atomic`]
 //! writes a file under a temporary name and renames it, so no reader ever sees
-//! a half-written one. Nothing here depends on another crate of gestadapt.
+//! a half-written one; [`limits`] holds the caps every reader checks a
+//! header's claims against before it allocates. Nothing here depends on
+//! another crate of gestadapt.
 
 pub mod array;
 pub mod atomic;
 pub mod bvh;
+pub mod limits;
 pub mod npz;
 pub mod pickle;
 pub mod wav;
