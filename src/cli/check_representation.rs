@@ -21,7 +21,7 @@ pub struct CheckArgs {
 
 pub fn run(args: CheckArgs) -> anyhow::Result<()> {
     let spec = args.source.spec(&args.corpus)?;
-    let takes = load_segments(&args.source.file, &spec, args.source.fps)?;
+    let takes = load_segments(&args.source.file, &spec, args.source.fps()?)?;
     let take = &takes[0];
     for warning in &take.warnings {
         log::warn!("{}: {warning}", take.path.display());

@@ -66,7 +66,7 @@ pub fn run(args: ConvertArgs) -> anyhow::Result<()> {
         .out
         .expect("clap requires --out without --print-config");
     let file = &args.source.file;
-    let mut fps = args.source.fps;
+    let mut fps = args.source.fps()?;
     let mut alignment: Option<Alignment> = None;
     if let Some(audio) = &args.audio {
         let mut config = args.alignment.config();

@@ -31,7 +31,7 @@ pub fn run(args: InspectArgs) -> anyhow::Result<()> {
         .as_deref()
         .map(|c| args.source.spec(c))
         .transpose()?;
-    let mut report = inspect(&args.source.file, spec.as_ref(), args.source.fps)?;
+    let mut report = inspect(&args.source.file, spec.as_ref(), args.source.fps()?)?;
     if let Some(audio) = &args.audio {
         report.alignment = Some(report.align(audio_seconds(audio)?, &args.alignment.config()));
     }

@@ -88,13 +88,20 @@ mod tests {
         drop(first);
         let _third = OutputLock::acquire(&out, "merge").unwrap();
         let text = fs::read_to_string(out.join(FILE_NAME)).unwrap();
-        assert_eq!(text, format!("process {} `gestadapt merge`\n", std::process::id()));
+        assert_eq!(
+            text,
+            format!("process {} `gestadapt merge`\n", std::process::id())
+        );
     }
 
     #[test]
     fn a_lock_file_left_by_a_dead_run_is_taken_over() {
         let dir = tempfile::tempdir().unwrap();
-        fs::write(dir.path().join(FILE_NAME), "process 999999 `gestadapt build`\n").unwrap();
+        fs::write(
+            dir.path().join(FILE_NAME),
+            "process 999999 `gestadapt build`\n",
+        )
+        .unwrap();
         OutputLock::acquire(dir.path(), "build").unwrap();
     }
 }

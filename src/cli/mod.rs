@@ -135,6 +135,16 @@ struct SourceArgs {
 }
 
 impl SourceArgs {
+    /// `--fps`, checked against the frame-rate limits (a usage error).
+    fn fps(&self) -> anyhow::Result<Option<f64>> {
+        if let Some(fps) = self.fps {
+            gestadapt_formats::limits::limits()
+                .check_fps("--fps", fps)
+                .map_err(|e| UsageError(e.to_string()))?;
+        }
+        Ok(self.fps)
+    }
+
     /// The corpus spec with this command line's overrides applied.
     fn spec(&self, corpus: &str) -> anyhow::Result<CorpusSpec> {
         let mut spec = find_spec(corpus)?;

@@ -15,7 +15,7 @@ use gestadapt_dataset::shard::manifest::BuildJson;
 use gestadapt_dataset::shard::manifest::Funnel;
 use gestadapt_dataset::shard::writer::Window;
 use gestadapt_dataset::shard::{AUDIO_SAMPLES, STORED};
-use gestadapt_stats::compare::compare;
+use gestadapt_stats::compare::{compare, describe, Difference};
 use gestadapt_stats::{analyse, report, Report, StatsConfig};
 
 const ARM: f64 = 0.69;
@@ -428,6 +428,37 @@ fn compare_finds_a_planted_difference_and_nothing_else() {
             .all(|d| d.section == "shards" || d.key.starts_with("b.envelope.ux")),
         "{c:?}"
     );
+
+    // A's build.json over a shard file that is not the one it lists (here
+    // c's, a valid Parquet file of other content): not the same build,
+    // though both build.json files are.
+    let a2 = dir.path().join("a2");
+    fixture().write(&a2, &small_shards());
+    let moved_shard = c
+        .differences
+        .iter()
+        .find(|d| d.section == "shards")
+        .map(|d| d.key.trim_end_matches(".sha256").to_string())
+        .unwrap();
+    std::fs::copy(c2.join(&moved_shard), a2.join(&moved_shard)).unwrap();
+    let c = compare(&a, &a2).unwrap();
+    assert!(!c.identical);
+    let files: Vec<&Difference> = c
+        .differences
+        .iter()
+        .filter(|d| d.section == "files")
+        .collect();
+    assert_eq!(files.len(), 1, "{c:?}");
+    assert_eq!(files[0].key, moved_shard);
+    assert_eq!(files[0].a, "as build.json lists it");
+    assert!(
+        files[0].b.as_str().unwrap().contains("build.json says"),
+        "{:?}",
+        files[0].b
+    );
+    assert!(describe(&c).contains(&format!(
+        "files:\n  {moved_shard}: a as build.json lists it | b sha256 "
+    )));
 }
 
 #[test]

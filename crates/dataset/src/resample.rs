@@ -1,10 +1,14 @@
 //! Frame rates and the resampling schedule to the dataset's 15 Hz.
 //!
 //! Which frame rate a take has: `--fps` over the header's frame time over the
-//! corpus default. Then, at an integer ratio, exact decimation (keep every
+//! corpus default. A file's own rate outside the limits (`min_fps`,
+//! `max_fps`: a frame time of 0, of 1000 s, NaN) is not used, and the
+//! warning says so. Then, at an integer ratio, exact decimation (keep every
 //! k-th frame from the first); otherwise each 15 Hz frame interpolates its
 //! two neighbouring source frames (the readers interpolate rotations, never
 //! Euler angles or axis-angle components).
+
+use gestadapt_formats::limits::limits;
 
 /// The dataset's frame rate.
 pub const TARGET_FPS: f64 = 15.0;
@@ -26,15 +30,23 @@ pub enum FpsSource {
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct FrameRate {
     pub command_line: Option<f64>,
+    /// The file's own rate, when within the limits.
     pub header: Option<f64>,
+    /// The file's own rate when it is outside the limits, and so not used.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub refused: Option<f64>,
     pub corpus_default: f64,
     pub effective: f64,
     pub source: FpsSource,
 }
 
 impl FrameRate {
+    /// `header` is the file's own rate as written (from a BVH's frame time,
+    /// a `mocap_frame_rate`), checked here against the limits.
     pub fn resolve(command_line: Option<f64>, header: Option<f64>, corpus_default: f64) -> Self {
-        let header = header.map(snap);
+        let usable = |fps: &f64| limits().check_fps("", *fps).is_ok();
+        let refused = header.filter(|fps| !usable(fps));
+        let header = header.filter(usable).map(snap);
         let (effective, source) = match (command_line, header) {
             (Some(fps), _) => (fps, FpsSource::CommandLine),
             (None, Some(fps)) => (fps, FpsSource::Header),
@@ -43,6 +55,7 @@ impl FrameRate {
         FrameRate {
             command_line,
             header,
+            refused,
             corpus_default,
             effective,
             source,
@@ -53,6 +66,11 @@ impl FrameRate {
     pub fn disagreement(&self) -> Option<String> {
         let differs = |a: f64| (a - self.effective).abs() > SNAP_RELATIVE * self.effective;
         let mut claims = Vec::new();
+        if let Some(fps) = self.refused {
+            if let Err(e) = limits().check_fps("the file's own frame rate", fps) {
+                claims.push(format!("{e}, so it is not used"));
+            }
+        }
         if let Some(h) = self.header.filter(|h| differs(*h)) {
             claims.push(format!("the header's frame time says {h:.3} fps"));
         }
@@ -113,7 +131,8 @@ impl Schedule {
         match *self {
             Schedule::Decimate { every } => source_frames.div_ceil(every),
             Schedule::Interpolate { ratio } => {
-                ((source_frames - 1) as f64 / ratio + 1e-9).floor() as u64 + 1
+                // The cast saturates, as does the count, for any ratio.
+                (((source_frames - 1) as f64 / ratio + 1e-9).floor() as u64).saturating_add(1)
             }
         }
     }
@@ -156,6 +175,22 @@ mod tests {
         let r = FrameRate::resolve(None, None, 60.0);
         assert_eq!((r.effective, r.source), (60.0, FpsSource::CorpusDefault));
         assert_eq!(r.disagreement(), None);
+        // A frame time of 1000 s, 1e300 s, 0 and a negative one (as rates).
+        for written in [1e-3, 1e-300, f64::INFINITY, -2.0, f64::NAN] {
+            let r = FrameRate::resolve(None, Some(written), 60.0);
+            assert_eq!((r.effective, r.source), (60.0, FpsSource::CorpusDefault));
+            let message = r.disagreement().unwrap();
+            assert!(
+                message.starts_with("the file's own frame rate is ")
+                    && message.ends_with("so it is not used; using 60 fps from the corpus default"),
+                "{message}"
+            );
+        }
+        let r = FrameRate::resolve(None, Some(1e-3), 60.0);
+        assert!(r
+            .disagreement()
+            .unwrap()
+            .contains("0.001 fps, below the limit min_fps = 1"));
     }
 
     #[test]

@@ -48,15 +48,28 @@ pub fn write<T: Serialize>(rows: &[T], path: &Path) -> Result<(), TableError> {
 
 /// Reads a table written by [`write`]; columns are matched by name.
 pub fn read<T: DeserializeOwned>(path: &Path) -> Result<Vec<T>, TableError> {
+    Ok(read_with_lines(path)?
+        .into_iter()
+        .map(|(_, row)| row)
+        .collect())
+}
+
+/// Like [`read`], with each row's line number in the file (1-based; line 1
+/// is the header).
+pub fn read_with_lines<T: DeserializeOwned>(path: &Path) -> Result<Vec<(u64, T)>, TableError> {
     let csv_error = |source| TableError::Csv {
         path: path.to_path_buf(),
         source,
     };
     let mut reader = csv::Reader::from_path(path).map_err(csv_error)?;
-    reader
-        .deserialize()
-        .collect::<Result<Vec<T>, _>>()
-        .map_err(csv_error)
+    let headers = reader.headers().map_err(csv_error)?.clone();
+    let mut rows = Vec::new();
+    for record in reader.records() {
+        let record = record.map_err(csv_error)?;
+        let line = record.position().map_or(0, |p| p.line());
+        rows.push((line, record.deserialize(Some(&headers)).map_err(csv_error)?));
+    }
+    Ok(rows)
 }
 
 #[cfg(test)]
@@ -89,6 +102,13 @@ mod tests {
             "name,value\n\"a, b\",1.5\nc,\n"
         );
         assert_eq!(read::<Row>(&path).unwrap(), rows);
+        // Line numbers count the header (as the csv crate's errors do).
+        let lines: Vec<u64> = read_with_lines::<Row>(&path)
+            .unwrap()
+            .iter()
+            .map(|r| r.0)
+            .collect();
+        assert_eq!(lines, [2, 3]);
         assert_eq!(
             std::fs::read_dir(dir.path()).unwrap().count(),
             1,

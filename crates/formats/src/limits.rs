@@ -85,13 +85,7 @@ impl Limits {
                     .filter(|v| v.is_finite() && *v > 0.0)
                     .ok_or_else(bad)
             };
-            let integer = || {
-                value
-                    .parse::<u64>()
-                    .ok()
-                    .filter(|v| *v > 0)
-                    .ok_or_else(bad)
-            };
+            let integer = || value.parse::<u64>().ok().filter(|v| *v > 0).ok_or_else(bad);
             let small = |v: u64| usize::try_from(v).map_err(|_| bad());
             let rate = |v: u64| u32::try_from(v).map_err(|_| bad());
             match name {
@@ -252,7 +246,7 @@ impl LimitError {
             value,
             unit,
             limit: None,
-            relation: "not a positive number".to_string(),
+            relation: "not a positive finite number".to_string(),
         }
     }
 
@@ -283,17 +277,23 @@ impl LimitError {
     }
 }
 
-/// A number as people write it: `1000`, `0.5`, `2147483648`, `1e-300`.
+/// A number as people write it, to six significant digits and at least two
+/// decimals: `1000`, `0.5`, `10.0167`, `21600.02`, `2147483648`, `1e-300`.
 struct Shown(f64);
 
 impl fmt::Display for Shown {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         let v = self.0;
-        if !v.is_finite() || (v.fract() == 0.0 && v.abs() < 1e15) || v.abs() >= 1e-4 && v.abs() < 1e15 {
-            write!(f, "{v}")
-        } else {
-            write!(f, "{v:e}")
+        if !v.is_finite() || (v.fract() == 0.0 && v.abs() < 1e15) {
+            return write!(f, "{v}");
         }
+        if !(1e-4..1e15).contains(&v.abs()) {
+            return write!(f, "{v:e}");
+        }
+        let decimals = (5 - v.abs().log10().floor() as i32).max(2) as usize;
+        let text = format!("{v:.decimals$}");
+        let text = text.trim_end_matches('0').trim_end_matches('.');
+        f.write_str(text)
     }
 }
 
@@ -328,6 +328,16 @@ mod tests {
         }
         let e = l.check_fps("rate", 1e-300).unwrap_err().to_string();
         assert!(e.starts_with("rate is 1e-300 fps, below"), "{e}");
+        let e = l
+            .check_duration("take", 21600.0 + 1.0 / 60.0)
+            .unwrap_err()
+            .to_string();
+        assert!(e.starts_with("take is 21600.02 s, above"), "{e}");
+        let e = l
+            .check_duration("take", 7.0 * 3600.0 + 0.25)
+            .unwrap_err()
+            .to_string();
+        assert!(e.starts_with("take is 25200.25 s, above"), "{e}");
         l.check_duration("take", 3.0 * 3600.0).unwrap();
         assert!(l.check_duration("take", 7.0 * 3600.0).is_err());
         assert!(l.check_duration("take", f64::NAN).is_err());
@@ -336,7 +346,8 @@ mod tests {
         }
         assert!(l.check_sample_rate("wav", 1).is_err());
         // The SMPL-X model's blend shapes: 10475 × 3 × 400 f64.
-        l.check_array_bytes("shapedirs", Some(10475 * 3 * 400 * 8)).unwrap();
+        l.check_array_bytes("shapedirs", Some(10475 * 3 * 400 * 8))
+            .unwrap();
         assert!(l.check_array_bytes("x", Some(6 << 30)).is_err());
         assert!(l.check_array_bytes("x", None).is_err());
         assert!(l.check_batch("--batch", 100_000_000).is_err());
@@ -369,9 +380,20 @@ mod tests {
             .unwrap();
         assert_eq!((l.max_duration_s, l.max_batch), (86400.0, 8192));
         assert_eq!(l.max_fps, Limits::default().max_fps);
-        let e = Limits::default().with_overrides(&["max_speed=3"]).unwrap_err();
-        assert!(e.contains("`max_speed` is no limit") && e.contains("max_fps"), "{e}");
-        for bad in ["max_fps=-1", "max_fps=nan", "max_batch=1.5", "max_fps", "min_fps=2000"] {
+        let e = Limits::default()
+            .with_overrides(&["max_speed=3"])
+            .unwrap_err();
+        assert!(
+            e.contains("`max_speed` is no limit") && e.contains("max_fps"),
+            "{e}"
+        );
+        for bad in [
+            "max_fps=-1",
+            "max_fps=nan",
+            "max_batch=1.5",
+            "max_fps",
+            "min_fps=2000",
+        ] {
             assert!(Limits::default().with_overrides(&[bad]).is_err(), "{bad}");
         }
     }

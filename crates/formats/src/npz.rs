@@ -37,6 +37,7 @@ use zip::write::SimpleFileOptions;
 use zip::{CompressionMethod, DateTime, ZipArchive, ZipWriter};
 
 use crate::array::{Array, ArrayData, ElementType, RawArrayError};
+use crate::limits::limits;
 
 const MAGIC: &[u8; 6] = b"\x93NUMPY";
 
@@ -62,6 +63,15 @@ pub enum NpyError {
     Dtype { descr: String, why: &'static str },
     #[error("shape {shape:?} overflows the address space")]
     Overflow { shape: Vec<usize> },
+    #[error(transparent)]
+    Limit(#[from] crate::limits::LimitError),
+    #[error("shape {shape:?} of {dtype} needs {expected} data bytes, but more follow them (at least {at_least} in all)")]
+    TrailingData {
+        shape: Vec<usize>,
+        dtype: String,
+        expected: u64,
+        at_least: u64,
+    },
     #[error("shape {shape:?} of {dtype} needs {expected} data bytes, found {found}")]
     DataLength {
         shape: Vec<usize>,
@@ -354,12 +364,19 @@ pub fn read_npy_header<R: Read>(reader: &mut R) -> Result<NpyHeader, NpyError> {
     })
 }
 
+/// Bytes read past an array's data to find how many follow it, at most.
+const TRAILING_READ: u64 = 1 << 20;
+
 /// Decodes the data that follows `header`.
 fn read_npy_data<R: Read>(reader: &mut R, header: NpyHeader) -> Result<Array, NpyError> {
     let (element, big_endian) = parse_descr(&header.descr)?;
     let expected = element
         .data_bytes(&header.shape)
         .map_err(|error| raw_error(error, &header.descr))?;
+    limits().check_array_bytes(
+        &format!("the data of shape {:?} of {}", header.shape, header.descr),
+        Some(expected as u64),
+    )?;
 
     // Read through `take` rather than preallocating `expected` bytes, so a
     // corrupt header claiming terabytes fails on the short read, not in the
@@ -370,7 +387,17 @@ fn read_npy_data<R: Read>(reader: &mut R, header: NpyHeader) -> Result<Array, Np
         .take(expected as u64)
         .read_to_end(&mut bytes)?;
     // Reading to the end also makes the zip reader check the entry's CRC.
-    let trailing = io::copy(reader, &mut io::sink())?;
+    // Past the data, read only enough to know that more follows: an entry
+    // may inflate to gigabytes after a small header.
+    let trailing = io::copy(&mut reader.by_ref().take(TRAILING_READ), &mut io::sink())?;
+    if bytes.len() == expected && trailing == TRAILING_READ {
+        return Err(NpyError::TrailingData {
+            dtype: header.descr.clone(),
+            shape: header.shape,
+            expected: expected as u64,
+            at_least: expected as u64 + trailing,
+        });
+    }
     if bytes.len() != expected || trailing != 0 {
         return Err(NpyError::DataLength {
             dtype: header.descr.clone(),
@@ -1014,6 +1041,23 @@ mod tests {
             npy_error(&npy_bytes(dict, &[0; 17])),
             "shape [2] of <f8 needs 16 data bytes, found 17"
         );
+        // Past the data, at most 1 MiB is read to say that more follows.
+        let mut long = npy_bytes(dict, &[0; 16]);
+        long.extend(vec![0u8; 3 << 20]);
+        assert_eq!(
+            npy_error(&long),
+            "shape [2] of <f8 needs 16 data bytes, but more follow them (at least 1048592 in all)"
+        );
+        // A header claiming more than the max_array_bytes limit is refused
+        // before any data is read.
+        assert_eq!(
+            npy_error(&npy_bytes(
+                "{'descr': '<f8', 'fortran_order': False, 'shape': (4000000, 165), }",
+                &[]
+            )),
+            "the data of shape [4000000, 165] of <f8 is 5280000000 bytes, above the limit \
+             max_array_bytes = 2147483648 (raise it with --limit max_array_bytes=VALUE)"
+        );
         assert_eq!(
             npy_error(&npy_bytes(
                 "{'descr': '|O', 'fortran_order': False, 'shape': (1,), }",
@@ -1056,7 +1100,8 @@ mod tests {
                 "{'descr': '<U1099511627776', 'fortran_order': False, 'shape': (), }",
                 b"abcd"
             )),
-            "shape [] of <U1099511627776 needs 4398046511104 data bytes, found 4"
+            "the data of shape [] of <U1099511627776 is 4398046511104 bytes, above the limit \
+             max_array_bytes = 2147483648 (raise it with --limit max_array_bytes=VALUE)"
         );
         assert_eq!(
             npy_error(&npy_bytes("{'descr': '<f8', 'shape': (), }", &[])),
@@ -1106,13 +1151,14 @@ mod tests {
                 data: vec![]
             }
         );
-        // A header claiming far more data than there is fails on the read.
+        // A header claiming far more data than there is (within the size
+        // limit) fails on the read, without allocating what it claims.
         assert_eq!(
             npy_error(&npy_bytes(
-                "{'descr': '<f8', 'fortran_order': False, 'shape': (1000000000,), }",
+                "{'descr': '<f8', 'fortran_order': False, 'shape': (200000000,), }",
                 &[0; 8]
             )),
-            "shape [1000000000] of <f8 needs 8000000000 data bytes, found 8"
+            "shape [200000000] of <f8 needs 1600000000 data bytes, found 8"
         );
     }
 

@@ -34,6 +34,8 @@ use std::fs::File;
 use std::io::{self, BufReader, BufWriter, Read, Write};
 use std::path::{Path, PathBuf};
 
+use crate::limits::limits;
+
 const WAVE_FORMAT_PCM: u16 = 1;
 const WAVE_FORMAT_IEEE_FLOAT: u16 = 3;
 const WAVE_FORMAT_EXTENSIBLE: u16 = 0xFFFE;
@@ -164,6 +166,17 @@ pub enum WavError {
     NoData { path: PathBuf },
     #[error("{}: cannot write WAV: {what}", path.display())]
     Write { path: PathBuf, what: String },
+    #[error("{}: {source}", path.display())]
+    Limit {
+        path: PathBuf,
+        source: crate::limits::LimitError,
+    },
+    #[error("{}: sample {frame} (of the mono mix-down) is {value}, not a finite number", path.display())]
+    NonFinite {
+        path: PathBuf,
+        frame: usize,
+        value: f32,
+    },
 }
 
 // ---------------------------------------------------------------------------
@@ -187,7 +200,10 @@ struct Fmt {
 /// [`WavError::NotWave`], [`WavError::Truncated`] when a chunk declares
 /// more bytes than the file holds, and the header errors
 /// ([`WavError::FormatTag`], [`WavError::SampleWidth`],
-/// [`WavError::ZeroChannels`], ...), each naming `path`.
+/// [`WavError::ZeroChannels`], ...), each naming `path`;
+/// [`WavError::Limit`] for a sample rate or duration outside the limits
+/// (checked before any sample is read), and [`WavError::NonFinite`] for a
+/// NaN or infinite float sample.
 pub fn read_wav(path: &Path) -> Result<WavFile, WavError> {
     let (mut reader, fmt, data_len) = open_data(path)?;
     let io_error = |source| WavError::Io {
@@ -202,7 +218,16 @@ pub fn read_wav(path: &Path) -> Result<WavFile, WavError> {
     while left > 0 {
         let bytes = &mut buffer[..left.min(block * FRAMES_PER_READ)];
         reader.read_exact(bytes).map_err(io_error)?;
+        let start = mono.len();
         mix_down(bytes, fmt.channels as usize, fmt.format, &mut mono);
+        // Only float samples can be NaN or infinite; PCM never is.
+        if let Some(k) = mono[start..].iter().position(|v| !v.is_finite()) {
+            return Err(WavError::NonFinite {
+                path: path.to_path_buf(),
+                frame: start + k,
+                value: mono[start + k],
+            });
+        }
         left -= bytes.len();
     }
     Ok(WavFile {
@@ -284,6 +309,16 @@ fn open_data(path: &Path) -> Result<(BufReader<File>, Fmt, u64), WavError> {
             } else {
                 declared as u64
             };
+            let limit = |source| WavError::Limit {
+                path: path.to_path_buf(),
+                source,
+            };
+            let limits = limits();
+            limits
+                .check_sample_rate("the sample rate", fmt.rate_hz)
+                .map_err(limit)?;
+            let seconds = (data_len / block) as f64 / f64::from(fmt.rate_hz);
+            limits.check_duration("the audio", seconds).map_err(limit)?;
             break (fmt, data_len);
         }
         if declared as u64 > left {
@@ -880,6 +915,70 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// A 1 Hz WAV (which would resample to gigabytes at 16 kHz), a 1 MHz
+    /// one and a NaN float sample are refused before or while reading,
+    /// each naming the file and the value. (The duration limit needs a
+    /// file hours long; the command-line tests lower it with `--limit`.)
+    #[test]
+    fn sample_rates_outside_the_limits_and_non_finite_samples_are_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let d = dir.path();
+        let samples = chunk(b"data", &pcm16_bytes(&[1, 2, 3, 4]));
+        let slow = fixture(
+            d,
+            "slow.wav",
+            &riff(&[chunk(b"fmt ", &fmt_body(1, 1, 1, 16)), samples.clone()]),
+        );
+        let message = read_error(&slow);
+        assert!(
+            message.starts_with(&format!(
+                "{}: the sample rate is 1 Hz, below the limit min_sample_rate = 4000",
+                slow.display()
+            )),
+            "{message}"
+        );
+        assert_eq!(
+            wav_info(&slow).unwrap_err().to_string(),
+            message,
+            "header-only read"
+        );
+        let fast = fixture(
+            d,
+            "fast.wav",
+            &riff(&[chunk(b"fmt ", &fmt_body(1, 1, 1_000_000, 16)), samples]),
+        );
+        assert!(read_error(&fast)
+            .contains("the sample rate is 1000000 Hz, above the limit max_sample_rate = 384000"));
+        let path = d.join("nan.wav");
+        write_wav(
+            &path,
+            16_000,
+            1,
+            SampleFormat::Float32,
+            &[0.0, 0.5, f32::NAN, 0.25],
+            None,
+        )
+        .unwrap();
+        assert_eq!(
+            read_error(&path),
+            format!(
+                "{}: sample 2 (of the mono mix-down) is NaN, not a finite number",
+                path.display()
+            )
+        );
+        write_wav(
+            &path,
+            16_000,
+            2,
+            SampleFormat::Float32,
+            &[0.0, 0.5, 0.1, f32::INFINITY],
+            None,
+        )
+        .unwrap();
+        assert!(read_error(&path)
+            .ends_with("sample 1 (of the mono mix-down) is inf, not a finite number"));
     }
 
     #[test]

@@ -1,6 +1,7 @@
 //! `gestadapt compare`: what differs between two builds — code and config,
 //! inputs (models, recordings by checksum and split), the funnel, each
-//! shard's rows and checksum, and per-corpus statistics of the shards —
+//! shard's rows and checksum as listed and as the files on disk have them,
+//! and per-corpus statistics of the shards —
 //! for checking a rebuild against a colleague's.
 
 use std::collections::{BTreeMap, BTreeSet};
@@ -18,7 +19,8 @@ use gestadapt_dataset::shard::manifest::BuildJson;
 /// nothing).
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Difference {
-    /// `config`, `build`, `inputs`, `funnel`, `shards` or `statistics`.
+    /// `config`, `build`, `inputs`, `funnel`, `shards`, `files` (a shard
+    /// file that does not match its build.json) or `statistics`.
     pub section: &'static str,
     /// What differs, e.g. `stride`, `beat/…/2_scott_0_1_1.motion_sha256`.
     pub key: String,
@@ -89,6 +91,7 @@ pub fn compare(a: &Path, b: &Path) -> Result<Comparison, StatsError> {
             .collect()
     };
     keyed(&mut out, "shards", &shards(&ja), &shards(&jb));
+    files(&mut out, (a, &ja), (b, &jb));
     let (sa, sb) = (statistics(a, &ja)?, statistics(b, &jb)?);
     keyed(&mut out, "statistics", &sa, &sb);
     Ok(Comparison {
@@ -97,6 +100,37 @@ pub fn compare(a: &Path, b: &Path) -> Result<Comparison, StatsError> {
         identical: out.is_empty(),
         differences: out,
     })
+}
+
+/// Each side's shard files against its own `build.json` (present, rows,
+/// sha256, nothing unlisted): a problem on either side is a difference even
+/// when both sides have the same one, since build.json then no longer
+/// describes the files compared.
+fn files(out: &mut Vec<Difference>, a: (&Path, &BuildJson), b: (&Path, &BuildJson)) {
+    let problems = |(dir, build): (&Path, &BuildJson)| -> BTreeMap<String, String> {
+        crate::integrity::check_shards(dir, &build.shards, &|| {})
+            .0
+            .into_iter()
+            .map(|p| (p.path, p.problem))
+            .collect()
+    };
+    let (pa, pb) = (problems(a), problems(b));
+    let keys: BTreeSet<&String> = pa.keys().chain(pb.keys()).collect();
+    let side = |p: &BTreeMap<String, String>, key: &String| {
+        Value::String(
+            p.get(key)
+                .cloned()
+                .unwrap_or_else(|| "as build.json lists it".into()),
+        )
+    };
+    for key in keys {
+        out.push(Difference {
+            section: "files",
+            key: key.clone(),
+            a: side(&pa, key),
+            b: side(&pb, key),
+        });
+    }
 }
 
 /// Entries present on one side only, and the differing fields of those on

@@ -161,10 +161,22 @@ fn plan(scans: &[PathBuf], split: &Path, options: &BuildOptions) -> Result<Plan,
             rows.insert(row.id.clone(), row);
         }
     }
-    let sides: BTreeMap<String, SplitRow> = crate::table::read::<SplitRow>(split)?
-        .into_iter()
-        .map(|r| (r.id.clone(), r))
-        .collect();
+    // A recording listed twice (on one side or on both) is refused: with the
+    // last row winning, a test recording could be trained on unseen.
+    let mut sides: BTreeMap<String, (u64, SplitRow)> = BTreeMap::new();
+    for (line, row) in crate::table::read_with_lines::<SplitRow>(split)? {
+        if let Some((first, earlier)) = sides.get(&row.id) {
+            return Err(BuildError::Inputs(format!(
+                "{}:{line}: lists `{}` again, as {} (line {first} has it as {}): each recording \
+                 is on one side once",
+                split.display(),
+                row.id,
+                row.split.as_str(),
+                earlier.split.as_str()
+            )));
+        }
+        sides.insert(row.id.clone(), (line, row));
+    }
     for id in sides.keys() {
         if rows.get(id).is_none_or(|r| r.status != Status::Ok) {
             return Err(BuildError::Inputs(format!(
@@ -195,7 +207,7 @@ fn plan(scans: &[PathBuf], split: &Path, options: &BuildOptions) -> Result<Plan,
                 split.display()
             ))
         })?;
-        jobs.push((row, side.split.as_str().to_string()));
+        jobs.push((row, side.1.split.as_str().to_string()));
     }
     let mut specs = BTreeMap::new();
     let mut models = BTreeMap::new();

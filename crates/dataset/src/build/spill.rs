@@ -1,8 +1,11 @@
 //! A recording's windows on disk between cutting and packing: fixed-size
 //! little-endian records (start frame, motion, wrists, envelopes, audio, in
-//! the shard's column order), then the recording's report as JSON, its
-//! length (u64) and a magic. The footer is written last, so a file without
-//! it is unfinished and is rebuilt.
+//! the shard's column order, then the CRC-32 of those bytes), then the
+//! recording's report as JSON, its length (u64), its CRC-32 and a magic.
+//! The footer is written last, so a file without it is unfinished and is
+//! rebuilt; a record or report whose CRC does not match is corrupt, and
+//! reading it is an error naming the spill and the record, never data
+//! merged into shards.
 //!
 //! Spills are not compressed or Parquet-encoded: each is written once and
 //! read once, and doing either cost a third of a build (measured). The build
@@ -20,8 +23,15 @@ use crate::shard::writer::Window;
 use crate::features::FEATURE_DIM;
 use crate::shard::{AUDIO_SAMPLES, STORED, WINDOW_BYTES};
 
-/// The last 8 bytes of a finished spill.
-const MAGIC: &[u8; 8] = b"GASPILL1";
+/// The last 8 bytes of a finished spill. (Version 1 had no checksums; its
+/// spills read as unfinished, and are rebuilt.)
+const MAGIC: &[u8; 8] = b"GASPILL2";
+
+/// The footer's fixed tail: the report's length, its CRC-32, the magic.
+const TAIL_BYTES: usize = 8 + 4 + 8;
+
+/// A record: one window, then its CRC-32.
+pub const RECORD_BYTES: usize = WINDOW_BYTES + 4;
 
 /// A spill being written under a temporary name beside its target.
 pub struct SpillWriter {
@@ -45,7 +55,7 @@ impl SpillWriter {
             path: path.to_path_buf(),
             temp,
             out,
-            record: Vec::with_capacity(WINDOW_BYTES),
+            record: Vec::with_capacity(RECORD_BYTES),
         })
     }
 
@@ -62,14 +72,18 @@ impl SpillWriter {
             r.extend_from_slice(&s.to_le_bytes());
         }
         debug_assert_eq!(r.len(), WINDOW_BYTES);
+        let crc = crc32fast::hash(r);
+        r.extend_from_slice(&crc.to_le_bytes());
         self.out.write_all(r)
     }
 
-    /// Writes the footer (`report`, its length, the magic), syncs and
-    /// renames the file into place.
+    /// Writes the footer (`report`, its length, its CRC, the magic), syncs
+    /// and renames the file into place.
     pub fn finish(mut self, report: &str) -> io::Result<()> {
         self.out.write_all(report.as_bytes())?;
         self.out.write_all(&(report.len() as u64).to_le_bytes())?;
+        self.out
+            .write_all(&crc32fast::hash(report.as_bytes()).to_le_bytes())?;
         self.out.write_all(MAGIC)?;
         self.out.flush()?;
         drop(self.out);
@@ -79,27 +93,34 @@ impl SpillWriter {
     }
 }
 
-/// The footer text of a finished spill; `None` for anything else.
+/// The footer text of a finished spill whose report matches its CRC;
+/// `None` for anything else (an unfinished, foreign or corrupt file, which
+/// the build then rebuilds).
 pub fn read_footer(path: &Path) -> Option<String> {
     let mut file = File::open(path).ok()?;
     let len = file.metadata().ok()?.len();
-    if len < 16 {
+    let tail_bytes = TAIL_BYTES as u64;
+    if len < tail_bytes {
         return None;
     }
-    let mut tail = [0u8; 16];
-    file.seek(SeekFrom::Start(len - 16)).ok()?;
+    let mut tail = [0u8; TAIL_BYTES];
+    file.seek(SeekFrom::Start(len - tail_bytes)).ok()?;
     file.read_exact(&mut tail).ok()?;
-    if &tail[8..] != MAGIC {
+    if &tail[12..] != MAGIC {
         return None;
     }
-    let text_len = u64::from_le_bytes(tail[..8].try_into().expect("8 bytes"));
-    let start = (len - 16).checked_sub(text_len)?;
-    if start % WINDOW_BYTES as u64 != 0 {
+    let text_len = u64::from_le_bytes(tail[..8].try_into().ok()?);
+    let crc = u32::from_le_bytes(tail[8..12].try_into().ok()?);
+    let start = (len - tail_bytes).checked_sub(text_len)?;
+    if start % RECORD_BYTES as u64 != 0 {
         return None;
     }
-    let mut text = vec![0u8; text_len as usize];
+    let mut text = vec![0u8; usize::try_from(text_len).ok()?];
     file.seek(SeekFrom::Start(start)).ok()?;
     file.read_exact(&mut text).ok()?;
+    if crc32fast::hash(&text) != crc {
+        return None;
+    }
     String::from_utf8(text).ok()
 }
 
@@ -117,14 +138,28 @@ fn six(values: Vec<f32>) -> [f32; 6] {
     values.try_into().expect("six values")
 }
 
-/// Reads `rows` windows from record `offset` on.
+/// Reads `rows` windows from record `offset` on; a record whose CRC does
+/// not match is an `InvalidData` error naming it.
 pub fn read_windows(path: &Path, offset: u64, rows: u64) -> io::Result<Vec<Window>> {
     let mut file = File::open(path)?;
-    file.seek(SeekFrom::Start(offset * WINDOW_BYTES as u64))?;
-    let mut bytes = vec![0u8; rows as usize * WINDOW_BYTES];
+    file.seek(SeekFrom::Start(offset * RECORD_BYTES as u64))?;
+    let mut bytes = vec![0u8; rows as usize * RECORD_BYTES];
     file.read_exact(&mut bytes)?;
+    for (k, record) in bytes.chunks_exact(RECORD_BYTES).enumerate() {
+        let (window, crc) = record.split_at(WINDOW_BYTES);
+        if crc32fast::hash(window).to_le_bytes() != crc {
+            return Err(io::Error::new(
+                io::ErrorKind::InvalidData,
+                format!(
+                    "window record {} fails its checksum: the spill is corrupt (delete it and \
+                     rebuild the recording)",
+                    offset + k as u64
+                ),
+            ));
+        }
+    }
     Ok(bytes
-        .chunks_exact(WINDOW_BYTES)
+        .chunks_exact(RECORD_BYTES)
         .map(|record| {
             let mut at = 4;
             let start_frame = u32::from_le_bytes(record[..4].try_into().expect("4 bytes"));
@@ -184,11 +219,32 @@ mod tests {
         );
         assert_eq!(
             std::fs::metadata(&path).unwrap().len(),
-            5 * WINDOW_BYTES as u64 + 10 + 16
+            5 * RECORD_BYTES as u64 + 10 + TAIL_BYTES as u64
         );
+        let bytes = std::fs::read(&path).unwrap();
+
+        // One flipped bit in a record's audio is an error naming the record;
+        // the others still read. One in the report makes the file no spill.
+        let mut corrupt = bytes.clone();
+        corrupt[2 * RECORD_BYTES + WINDOW_BYTES - 7] ^= 0x10;
+        std::fs::write(&path, &corrupt).unwrap();
+        let e = read_windows(&path, 0, 5).unwrap_err();
+        assert_eq!(e.kind(), io::ErrorKind::InvalidData);
+        assert!(
+            e.to_string()
+                .starts_with("window record 2 fails its checksum"),
+            "{e}"
+        );
+        assert_eq!(
+            read_windows(&path, 3, 2).unwrap(),
+            vec![window(3), window(4)]
+        );
+        let mut corrupt = bytes.clone();
+        corrupt[5 * RECORD_BYTES + 3] ^= 0x01;
+        std::fs::write(&path, &corrupt).unwrap();
+        assert!(read_footer(&path).is_none(), "a corrupt report");
 
         // A file cut anywhere is not a finished spill.
-        let bytes = std::fs::read(&path).unwrap();
         for cut in [0, 100, WINDOW_BYTES, bytes.len() - 1] {
             std::fs::write(&path, &bytes[..cut]).unwrap();
             assert!(read_footer(&path).is_none(), "cut at {cut}");

@@ -6,7 +6,7 @@ use std::fs::File;
 use std::io::BufReader;
 use std::path::{Path, PathBuf};
 
-use super::{BvhLayout, LoadError, Summary, Take};
+use super::{check_motion_length, max_source_frames, BvhLayout, LoadError, Summary, Take};
 use crate::resample::{FrameRate, Schedule};
 use crate::spec::CorpusSpec;
 use crate::unify::JointMap;
@@ -68,7 +68,13 @@ impl BvhSource {
     pub(super) fn summary(&mut self, spec: &CorpusSpec) -> Result<Summary, LoadError> {
         let mut reader = self.data()?;
         let mut values = vec![0.0; self.header.channel_count];
-        while reader.read_frame(&mut values)? {}
+        let fps = self.frame_rate.effective;
+        let most = max_source_frames(fps);
+        while reader.read_frame(&mut values)? {
+            if reader.frames_read() > most {
+                check_motion_length(&self.path, reader.frames_read(), fps, false)?;
+            }
+        }
         let source_frames = reader.frames_read();
         let header = &self.header;
         let mut warnings = self.warnings(spec);
@@ -79,7 +85,11 @@ impl BvhSource {
             declared_frames: header.declared_frames,
             declared_s: header
                 .declared_frames
-                .zip(header.frame_time_s)
+                .zip(
+                    header
+                        .frame_time_s
+                        .filter(|_| self.frame_rate.header.is_some()),
+                )
                 .map(|(frames, time)| frames * time),
             frames_15hz: Schedule::new(self.frame_rate.effective).output_frames(source_frames),
             segments: 1,
@@ -121,7 +131,12 @@ impl BvhSource {
         let mut frames = Vec::new();
         let mut next_output = 0u64;
         let mut index = 0u64;
+        let most = max_source_frames(frame_rate.effective);
         while reader.read_frame(&mut values)? {
+            if reader.frames_read() > most {
+                let read = reader.frames_read();
+                check_motion_length(&self.path, read, frame_rate.effective, false)?;
+            }
             let mut posed = false;
             if every_pose {
                 current.set_from_channels(header, &values);

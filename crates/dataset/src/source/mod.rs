@@ -51,6 +51,11 @@ pub enum LoadError {
         corpus: String,
         missing: Vec<MissingJoint>,
     },
+    #[error("{}: {source}", path.display())]
+    Limit {
+        path: PathBuf,
+        source: gestadapt_formats::limits::LimitError,
+    },
     #[error("{}: frame {frame} (15 Hz): {source}", path.display())]
     Encode {
         path: PathBuf,
@@ -283,4 +288,32 @@ fn body_model(spec: &CorpusSpec) -> Result<std::sync::Arc<crate::smplx::SmplxMod
         corpus: spec.name.clone(),
         source: Box::new(source),
     })
+}
+
+/// The most frames a motion at `fps` may have: the `max_duration_s` limit.
+pub(crate) fn max_source_frames(fps: f64) -> u64 {
+    // The cast saturates for any rate.
+    (gestadapt_formats::limits::limits().max_duration_s * fps).floor() as u64
+}
+
+/// Refuses a motion of `frames` frames at `fps` that lasts longer than the
+/// `max_duration_s` limit; `read_all` says whether every frame was read
+/// (else the reader stopped at the first one past the limit).
+pub(crate) fn check_motion_length(
+    path: &Path,
+    frames: u64,
+    fps: f64,
+    read_all: bool,
+) -> Result<(), LoadError> {
+    let what = if read_all {
+        format!("the motion ({frames} frames at {fps} fps)")
+    } else {
+        format!("the motion (read up to frame {frames} at {fps} fps)")
+    };
+    gestadapt_formats::limits::limits()
+        .check_duration(&what, frames as f64 / fps)
+        .map_err(|source| LoadError::Limit {
+            path: path.to_path_buf(),
+            source,
+        })
 }

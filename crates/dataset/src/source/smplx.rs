@@ -296,8 +296,7 @@ fn frame_rate(arrays: &Arrays, spec: &CorpusSpec, fps: Option<f64>) -> FrameRate
     let file_fps = arrays
         .arrays
         .get("mocap_frame_rate")
-        .and_then(|a| a.to_f64()?.first().copied())
-        .filter(|v| v.is_finite() && *v > 0.0);
+        .and_then(|a| a.to_f64()?.first().copied());
     FrameRate::resolve(fps, file_fps, spec.default_fps)
 }
 
@@ -356,6 +355,7 @@ impl SmplxSource {
             }
         };
         let frame_rate = frame_rate(&arrays, spec, fps);
+        super::check_motion_length(path, frames as u64, frame_rate.effective, true)?;
         let mut warnings: Vec<String> = frame_rate.disagreement().into_iter().collect();
         if let (Some(found), Some(expected)) = (hand_values, smplx.hand_values) {
             if found != expected {

@@ -107,6 +107,7 @@ impl TedSource {
         }
         let frame_rate = FrameRate::resolve(fps, Some(framerate), spec.default_fps);
         let source_fps = frame_rate.effective;
+        super::check_motion_length(path, frames as u64, source_fps, true)?;
         let mut warnings: Vec<String> = frame_rate.disagreement().into_iter().collect();
         let clip_s = if npz.contains("start_time") && npz.contains("end_time") {
             let start = scalar_f64(path, &npz.read("start_time")?, "start_time")?;

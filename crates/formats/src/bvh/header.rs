@@ -1,9 +1,11 @@
 //! The BVH `HIERARCHY` and the `MOTION` preamble (`Frames:`, `Frame Time:`).
 
+use std::collections::HashSet;
 use std::fmt;
 
 use super::number::parse_f64;
 use super::ParseError;
+use crate::limits::limits;
 
 /// One BVH channel.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -86,14 +88,16 @@ pub struct Header {
     pub channel_count: usize,
     /// `Frames:` as written (it may disagree with the data lines).
     pub declared_frames: Option<f64>,
-    /// `Frame Time:` in seconds, when positive and finite.
+    /// `Frame Time:` in seconds as written: it may be zero, negative or
+    /// absurd, which the reader of the rate checks against its limits.
     pub frame_time_s: Option<f64>,
     /// 1-based line number of the `MOTION` keyword.
     pub motion_line: u64,
 }
 
 impl Header {
-    /// The frame rate the header declares, in frames per second.
+    /// The frame rate the header declares, in frames per second, as written
+    /// (infinite for a frame time of 0).
     pub fn declared_fps(&self) -> Option<f64> {
         self.frame_time_s.map(|t| 1.0 / t)
     }
@@ -165,6 +169,8 @@ pub(super) fn parse_header<'a, I: Iterator<Item = (u64, &'a str)>>(
         return Err((line, unexpected("HIERARCHY", first)));
     }
     let mut joints: Vec<Joint> = Vec::new();
+    // The joints' names, for the duplicate check in constant time per joint.
+    let mut names: HashSet<String> = HashSet::new();
     let mut channel_count = 0;
     // Open blocks: the index of each joint whose `}` has not been read yet.
     let mut open: Vec<usize> = Vec::new();
@@ -191,9 +197,10 @@ pub(super) fn parse_header<'a, I: Iterator<Item = (u64, &'a str)>>(
                     ));
                 }
                 let name = words.join(" ");
-                if joints.iter().any(|j| !j.is_end_site && j.name == name) {
+                if !names.insert(name.clone()) {
                     return Err((line, ParseError::DuplicateJoint(name)));
                 }
+                check_joint_count(line, joints.len() + 1)?;
                 if !brace_on_line {
                     tokens.expect("{")?;
                 }
@@ -254,6 +261,7 @@ pub(super) fn parse_header<'a, I: Iterator<Item = (u64, &'a str)>>(
                 let offset = tokens.vector3()?;
                 tokens.expect("}")?;
                 let parent = *open.last().expect("checked non-empty");
+                check_joint_count(line, joints.len() + 1)?;
                 joints.push(Joint {
                     name: format!("{}_EndSite", joints[parent].name),
                     parent: Some(parent),
@@ -282,9 +290,16 @@ pub(super) fn parse_header<'a, I: Iterator<Item = (u64, &'a str)>>(
         joints,
         channel_count,
         declared_frames,
-        frame_time_s: frame_time.filter(|t| t.is_finite() && *t > 0.0),
+        frame_time_s: frame_time,
         motion_line,
     })
+}
+
+/// Refuses a hierarchy of more than the `max_joints` limit (End Sites count).
+fn check_joint_count(line: u64, joints: usize) -> Result<(), (u64, ParseError)> {
+    limits()
+        .check_joints("the hierarchy's joint count", joints)
+        .map_err(|e| (line, ParseError::Limit(e)))
 }
 
 fn unexpected(expected: &str, found: &str) -> ParseError {

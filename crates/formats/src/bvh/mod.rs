@@ -78,4 +78,6 @@ pub enum ParseError {
     LineTooLong { max_bytes: usize },
     #[error("hierarchy nests deeper than {max} joints")]
     TooDeep { max: usize },
+    #[error(transparent)]
+    Limit(#[from] crate::limits::LimitError),
 }
