@@ -210,7 +210,8 @@ fn one_writer_per_directory_a_split_table_without_duplicates_and_checked_spills(
     let o = gestadapt(&build_args(&scans, &split, &model, &out));
     assert!(o.status.success(), "{}", stderr(&o));
 
-    // A split table that lists a recording twice, on both sides.
+    // A split table that lists a recording twice, on both sides: bad data
+    // (exit 1), as a side that is neither train nor test is.
     let text = fs::read_to_string(&split).unwrap();
     let first = text.lines().nth(1).unwrap().to_string();
     let id = first.split(',').next().unwrap().to_string();
@@ -225,7 +226,7 @@ fn one_writer_per_directory_a_split_table_without_duplicates_and_checked_spills(
     let o = gestadapt(&build_args(&scans, &twice, &model, &dir.path().join("b2")));
     assert_refused(
         &o,
-        2,
+        1,
         &format!("{}:{lines}: lists `{id}` again", twice.display()),
     );
     assert!(stderr(&o).contains("(line 2 has it as"), "{}", stderr(&o));

@@ -63,6 +63,9 @@ pub enum BuildError {
     /// Inputs that do not fit together (a usage or configuration error).
     #[error("{0}")]
     Inputs(String),
+    /// An input table whose content is wrong in itself (bad data).
+    #[error("{0}")]
+    BadTable(String),
 }
 
 fn io_error(path: &Path) -> impl FnOnce(std::io::Error) -> BuildError + '_ {
@@ -166,7 +169,7 @@ fn plan(scans: &[PathBuf], split: &Path, options: &BuildOptions) -> Result<Plan,
     let mut sides: BTreeMap<String, (u64, SplitRow)> = BTreeMap::new();
     for (line, row) in crate::table::read_with_lines::<SplitRow>(split)? {
         if let Some((first, earlier)) = sides.get(&row.id) {
-            return Err(BuildError::Inputs(format!(
+            return Err(BuildError::BadTable(format!(
                 "{}:{line}: lists `{}` again, as {} (line {first} has it as {}): each recording \
                  is on one side once",
                 split.display(),
