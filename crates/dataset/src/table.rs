@@ -23,6 +23,8 @@ pub enum TableError {
         #[source]
         source: csv::Error,
     },
+    #[error("{}: not a gestadapt table: its header has no `id` column (it has: {found})", path.display())]
+    NotATable { path: PathBuf, found: String },
 }
 
 /// Writes `rows` with a header line to `path`, through a temporary file.
@@ -55,7 +57,8 @@ pub fn read<T: DeserializeOwned>(path: &Path) -> Result<Vec<T>, TableError> {
 }
 
 /// Like [`read`], with each row's line number in the file (1-based; line 1
-/// is the header).
+/// is the header). A file whose header has no `id` column is refused
+/// ([`TableError::NotATable`]).
 pub fn read_with_lines<T: DeserializeOwned>(path: &Path) -> Result<Vec<(u64, T)>, TableError> {
     let csv_error = |source| TableError::Csv {
         path: path.to_path_buf(),
@@ -63,6 +66,15 @@ pub fn read_with_lines<T: DeserializeOwned>(path: &Path) -> Result<Vec<(u64, T)>
     };
     let mut reader = csv::Reader::from_path(path).map_err(csv_error)?;
     let headers = reader.headers().map_err(csv_error)?.clone();
+    // Every table keys its rows by `id`; without the column, a file of
+    // another kind would read as a table of no rows.
+    if !headers.iter().any(|h| h == "id") {
+        let found: Vec<&str> = headers.iter().take(8).collect();
+        return Err(TableError::NotATable {
+            path: path.to_path_buf(),
+            found: format!("`{}`", found.join("`, `")),
+        });
+    }
     let mut rows = Vec::new();
     for record in reader.records() {
         let record = record.map_err(csv_error)?;
@@ -78,7 +90,7 @@ mod tests {
 
     #[derive(Debug, PartialEq, Serialize, serde::Deserialize)]
     struct Row {
-        name: String,
+        id: String,
         value: Option<f64>,
     }
 
@@ -88,20 +100,30 @@ mod tests {
         let path = dir.path().join("t.csv");
         let rows = vec![
             Row {
-                name: "a, b".into(),
+                id: "a, b".into(),
                 value: Some(1.5),
             },
             Row {
-                name: "c".into(),
+                id: "c".into(),
                 value: None,
             },
         ];
         write(&rows, &path).unwrap();
         assert_eq!(
             std::fs::read_to_string(&path).unwrap(),
-            "name,value\n\"a, b\",1.5\nc,\n"
+            "id,value\n\"a, b\",1.5\nc,\n"
         );
         assert_eq!(read::<Row>(&path).unwrap(), rows);
+        // A file of another kind is no table of zero rows.
+        let other = dir.path().join("other.csv");
+        std::fs::write(&other, "garbage\n").unwrap();
+        assert_eq!(
+            read::<Row>(&other).unwrap_err().to_string(),
+            format!(
+                "{}: not a gestadapt table: its header has no `id` column (it has: `garbage`)",
+                other.display()
+            )
+        );
         // Line numbers count the header (as the csv crate's errors do).
         let lines: Vec<u64> = read_with_lines::<Row>(&path)
             .unwrap()
@@ -111,11 +133,11 @@ mod tests {
         assert_eq!(lines, [2, 3]);
         assert_eq!(
             std::fs::read_dir(dir.path()).unwrap().count(),
-            1,
-            "no temporary file left"
+            2,
+            "no temporary file left beside the two tables"
         );
 
-        std::fs::write(&path, "name,value\nx,not-a-number\n").unwrap();
+        std::fs::write(&path, "id,value\nx,not-a-number\n").unwrap();
         let err = read::<Row>(&path).unwrap_err().to_string();
         assert!(err.starts_with(&format!("{}:", path.display())), "{err}");
         assert!(err.contains("line: 2"), "{err}");
