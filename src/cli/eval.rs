@@ -7,6 +7,7 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use clap::{Args, ValueEnum};
+use gestadapt_formats::limits::limits;
 use gestadapt_learning::checkpoint;
 use gestadapt_learning::eval::{self, table, Audio, Boxes, EvalError, EvalOptions, Model, Report};
 
@@ -52,7 +53,7 @@ pub struct EvalArgs {
     pub shards: PathBuf,
     #[arg(long, default_value = "test")]
     pub split: String,
-    /// Runs per row (their seeds are --seed, --seed + 1, …).
+    /// Runs per row (their seeds are --seed, --seed + 1, …), 1 to 1000.
     #[arg(long, value_name = "N", default_value_t = 5)]
     pub runs: usize,
     /// Guidance strengths, one row each per checkpoint (Table III (b)).
@@ -68,12 +69,15 @@ pub struct EvalArgs {
     /// Which audio each window is generated from.
     #[arg(long, value_enum, default_value_t = AudioArg::Own)]
     pub audio: AudioArg,
-    /// Evaluate only N windows, spread evenly over the split.
-    #[arg(long, value_name = "N")]
+    /// Evaluate only N windows, spread evenly over the split. (Named
+    /// `--windows`, as `train --windows`: `--limit` is the global flag that
+    /// sets the input caps, and clap cannot give one name to both.)
+    #[arg(long = "windows", value_name = "N")]
     pub limit: Option<usize>,
     #[arg(long, value_name = "S", default_value_t = 0)]
     pub seed: u64,
-    /// Windows per denoiser call.
+    /// Windows per denoiser call (at most the `max_batch` limit, 4096
+    /// unless `--limit` raises it).
     #[arg(long, value_name = "N", default_value_t = 64)]
     pub batch: usize,
     /// As for `sample`: a window diverges beyond ±this.
@@ -100,9 +104,20 @@ pub fn options(args: &EvalArgs) -> anyhow::Result<EvalOptions> {
             args.checkpoint.len()
         )));
     }
-    if args.runs == 0 || args.batch == 0 || args.limit == Some(0) {
-        return Err(usage("--runs, --batch and --limit must be positive".into()));
+    if args.runs == 0 || args.limit == Some(0) {
+        return Err(usage("--runs and --windows must be positive".into()));
     }
+    // Each run generates every window again and keeps its metrics.
+    if args.runs > eval::MAX_RUNS {
+        return Err(usage(format!(
+            "--runs {} is above the most an evaluation takes, {}",
+            args.runs,
+            eval::MAX_RUNS
+        )));
+    }
+    limits()
+        .check_batch("--batch", args.batch)
+        .map_err(|e| usage(e.to_string()))?;
     for &g in &args.guidance {
         check_guidance(g)?;
     }

@@ -42,8 +42,9 @@ pub struct RenderArgs {
     /// Draw only the first SECONDS.
     #[arg(long, value_name = "SECONDS", value_parser = super::positive("duration"))]
     pub duration: Option<f64>,
-    /// Side of one view in pixels.
-    #[arg(long, value_name = "PX", default_value_t = Layout::default().panel_px)]
+    /// Side of one view in pixels, 32 to 4096.
+    #[arg(long, value_name = "PX", default_value_t = Layout::default().panel_px,
+          value_parser = clap::value_parser!(u32).range(32..=4096))]
     pub size: u32,
     /// Print a summary as JSON on stdout.
     #[arg(long)]

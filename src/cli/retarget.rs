@@ -7,6 +7,7 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 use clap::Args;
 use gestadapt_dataset::motion_file::MotionFile;
+use gestadapt_formats::limits::limits;
 use gestadapt_robots::profile::{RawProfile, DEMO_URDF};
 use gestadapt_robots::{output, retarget, workspace, Options, Summary};
 
@@ -30,7 +31,8 @@ pub struct RetargetArgs {
     /// file's box, if it has one.
     #[arg(long, value_name = "BOX", allow_hyphen_values = true)]
     workspace: Option<String>,
-    /// Control rate of the trajectory, Hz (default: the motion's 15 Hz).
+    /// Control rate of the trajectory, Hz (default: the motion's 15 Hz; at
+    /// most the `max_control_rate` limit, 1000 Hz unless `--limit` raises it).
     #[arg(long, value_name = "HZ", value_parser = positive("rate"))]
     rate: Option<f64>,
     /// Print the summary as JSON on stdout.
@@ -65,12 +67,22 @@ pub fn run(args: RetargetArgs) -> anyhow::Result<()> {
     if args.print_config {
         return print_json(&profile_json(&profile));
     }
+    // Every argument is checked before the motion is read and anything is
+    // computed: a rate beyond the cap would size the trajectory without
+    // bound, and a box beyond reach overflows the distances.
+    if let Some(rate) = args.rate {
+        limits().check_control_rate("--rate", rate).map_err(usage)?;
+    }
     let workspace = args
         .workspace
         .as_deref()
         .map(str::parse::<workspace::NormalisedBox>)
         .transpose()
         .map_err(usage)?;
+    if let Some(b) = workspace {
+        workspace::WorkspaceBox::checked(b, &profile)
+            .map_err(|e| usage(format!("--workspace: {e}")))?;
+    }
     let motion = MotionFile::read(&args.motion)?;
     let options = Options {
         rate_hz: args.rate,
@@ -81,6 +93,7 @@ pub fn run(args: RetargetArgs) -> anyhow::Result<()> {
         other => other?,
     };
     let out = args.out.as_deref().expect("clap requires --out");
+    // All or none: a failure here leaves no file of this run in `out`.
     output::write(out, &result).with_context(|| format!("writing {}", out.display()))?;
     if let Some(after) = &result.summary.ticks_outside_box {
         if *after > 0 {

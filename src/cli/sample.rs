@@ -11,6 +11,7 @@ use clap::{ArgGroup, Args, ValueEnum};
 use gestadapt_dataset::audio::DATASET_RATE_HZ;
 use gestadapt_dataset::motion_file::MotionFile;
 use gestadapt_dataset::workspace::NormalisedBox;
+use gestadapt_formats::limits::limits;
 use gestadapt_learning::checkpoint;
 use gestadapt_learning::sample::sampler::{Method, Sampler, Settings, DEFAULT_DIVERGENCE_BOUND};
 use gestadapt_learning::sample::{
@@ -51,7 +52,8 @@ pub struct SampleArgs {
     /// line per 30-frame window (# comments allowed).
     #[arg(long, value_name = "FILE")]
     pub workspaces: Option<PathBuf>,
-    /// Use only the first SECONDS of the audio (the paper's study clips are 8 s).
+    /// Use only the first SECONDS of the audio (the paper's study clips are
+    /// 8 s; at most the `max_duration_s` limit).
     #[arg(long, value_name = "SECONDS", value_parser = super::positive("duration"))]
     pub duration: Option<f64>,
     /// A motion file whose last 4 frames precede the audio (default: the
@@ -114,6 +116,8 @@ pub struct Summary {
 }
 
 pub fn run(args: SampleArgs) -> anyhow::Result<()> {
+    // Bad arguments are refused before --out is created for the lock.
+    check_arguments(&args)?;
     let _lock = OutputLock::acquire(&args.out, "sample")?;
     let summary = run_sampling(&args)?;
     if args.json {
@@ -133,6 +137,20 @@ pub fn run(args: SampleArgs) -> anyhow::Result<()> {
 
 fn usage(err: impl std::fmt::Display) -> anyhow::Error {
     UsageError(err.to_string()).into()
+}
+
+/// The checks of the command line that need no file: `--duration` within
+/// the `max_duration_s` limit, and a box that parses.
+fn check_arguments(args: &SampleArgs) -> anyhow::Result<()> {
+    if let Some(seconds) = args.duration {
+        limits()
+            .check_duration("--duration", seconds)
+            .map_err(usage)?;
+    }
+    if let Some(text) = &args.workspace {
+        text.parse::<NormalisedBox>().map_err(usage)?;
+    }
+    Ok(())
 }
 
 /// The sampler settings of a command line, checked against the model's K.
@@ -212,6 +230,7 @@ fn workspaces(args: &SampleArgs) -> anyhow::Result<Workspaces> {
 /// Samples with a progress bar and writes the outputs; a divergence comes
 /// back as a summary with `diverged` set (and nothing else written).
 pub fn run_sampling(args: &SampleArgs) -> anyhow::Result<Summary> {
+    check_arguments(args)?;
     let workspaces = workspaces(args)?;
     let loaded = checkpoint::load(&args.checkpoint)?;
     let representation = loaded.meta.config.model.representation;
@@ -220,6 +239,14 @@ pub fn run_sampling(args: &SampleArgs) -> anyhow::Result<Summary> {
     let sampler = Sampler::new(&loaded, &device)?;
     let mut audio = gestadapt_dataset::audio::load_16k(&args.audio)
         .with_context(|| format!("reading {}", args.audio.display()))?;
+    // A file without samples is bad data (exit 1), as any other broken
+    // input file is; a --duration that keeps none is a bad argument.
+    if audio.samples.is_empty() {
+        anyhow::bail!(
+            "{}: the WAV holds no audio samples; nothing to gesture to",
+            args.audio.display()
+        );
+    }
     if let Some(seconds) = args.duration {
         let samples = (seconds * f64::from(DATASET_RATE_HZ)).round() as usize;
         audio.samples.truncate(samples);
@@ -231,7 +258,11 @@ pub fn run_sampling(args: &SampleArgs) -> anyhow::Result<Summary> {
     let frames = sample::frames_for(audio.samples.len());
     let windows = sample::windows_for(frames);
     if windows == 0 {
-        return Err(usage(format!("{}: no audio samples", args.audio.display())));
+        return Err(usage(format!(
+            "--duration {}: keeps no audio sample of {} at 16 kHz",
+            args.duration.unwrap_or(0.0),
+            args.audio.display()
+        )));
     }
     let per_window = settings.schedule(sampler.steps()).len();
     let bar = indicatif::ProgressBar::new((windows * per_window) as u64).with_style(

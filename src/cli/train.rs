@@ -6,6 +6,7 @@ use std::path::PathBuf;
 
 use clap::Args;
 use gestadapt_dataset::shard::reader::ReaderError;
+use gestadapt_formats::limits::limits;
 use gestadapt_learning::model::config::{Config, Representation};
 use gestadapt_learning::train::{train, Event, TrainError, TrainOptions};
 
@@ -34,14 +35,15 @@ pub struct TrainArgs {
     corpus: Vec<String>,
     /// Train only on N train windows spread evenly in file order (after
     /// --corpus): overfitting a handful checks the pipeline end to end;
-    /// without --corpus, `eval --split train --limit N` scores the same ones.
+    /// without --corpus, `eval --split train --windows N` scores the same ones.
     #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..))]
     windows: Option<u64>,
     /// Total updates (overrides the configuration; with --resume it extends
     /// or shortens the run and stretches its learning-rate schedule).
     #[arg(long, value_name = "N")]
     steps: Option<u64>,
-    /// Windows per update (overrides the configuration).
+    /// Windows per update (overrides the configuration; at most the
+    /// `max_batch` limit, 4096 unless `--limit` raises it).
     #[arg(long, value_name = "N")]
     batch: Option<usize>,
     /// Seed of the initialisation, data order and noise (overrides).
@@ -58,9 +60,15 @@ pub struct TrainArgs {
     /// configuration is refused; only --steps may change.
     #[arg(long)]
     resume: bool,
-    /// Stop after update N with a checkpoint, as a time-limited job would
-    /// be stopped; --resume continues.
-    #[arg(long, value_name = "N")]
+    /// Stop after update N (at least 1) with a checkpoint, as a
+    /// time-limited job would be stopped; --resume continues.
+    // 0 is refused rather than given a meaning: a new run stopped before
+    // its first update has no checkpoint to write or to resume from, so
+    // "stop after update 0 with a checkpoint" cannot be kept, and printing
+    // the path of a checkpoint never written (as it once did) misleads. A
+    // user who types 0 has almost surely mistyped, and a usage error says
+    // so before anything is read or created.
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..))]
     stop_after: Option<u64>,
     /// Print the outcome as JSON on stdout.
     #[arg(long)]
@@ -87,6 +95,12 @@ impl TrainArgs {
 
     fn resolved_config(&self) -> anyhow::Result<Config> {
         let usage = |e: gestadapt_learning::model::config::ConfigError| UsageError(e.to_string());
+        // Before anything is read or allocated: a batch sizes every update.
+        if let Some(batch) = self.batch {
+            limits()
+                .check_batch("--batch", batch)
+                .map_err(|e| UsageError(e.to_string()))?;
+        }
         let mut config = match &self.config {
             Some(path) => Config::read(path).map_err(usage)?,
             None => Config::preset(&self.preset).map_err(usage)?,
@@ -102,6 +116,7 @@ impl TrainArgs {
             config.model.representation = Representation::Holistic;
         }
         config.validate().map_err(usage)?;
+        config.train.check_sizes().map_err(usage)?;
         Ok(config)
     }
 }

@@ -6,6 +6,7 @@ use std::path::PathBuf;
 
 use clap::Args;
 use gestadapt_dataset::shard::reader::ReaderError;
+use gestadapt_formats::limits::limits;
 use gestadapt_learning::fgd::train::{train, Event, FgdConfig, FgdError, Outcome, TrainOptions};
 
 use super::lock::OutputLock;
@@ -22,7 +23,8 @@ pub struct TrainFgdArgs {
     /// Updates (overrides the configuration's).
     #[arg(long, value_name = "N")]
     pub steps: Option<u64>,
-    /// Windows per update (overrides the configuration's).
+    /// Windows per update (overrides the configuration's; at most the
+    /// `max_batch` limit, 4096 unless `--limit` raises it).
     #[arg(long, value_name = "N")]
     pub batch: Option<usize>,
     #[arg(long, value_name = "S")]
@@ -40,6 +42,12 @@ pub struct TrainFgdArgs {
 
 impl TrainFgdArgs {
     pub fn resolved_config(&self) -> anyhow::Result<FgdConfig> {
+        // Before anything is read or allocated: a batch sizes every update.
+        if let Some(batch) = self.batch {
+            limits()
+                .check_batch("--batch", batch)
+                .map_err(|e| UsageError(e.to_string()))?;
+        }
         let mut config = match &self.config {
             Some(path) => FgdConfig::read(path).map_err(|e| UsageError(e.to_string()))?,
             None => FgdConfig::default_config(),
@@ -53,7 +61,10 @@ impl TrainFgdArgs {
         if let Some(seed) = self.seed {
             config.train.seed = seed;
         }
-        config.validate().map_err(|e| UsageError(e.to_string()))?;
+        config
+            .validate()
+            .and_then(|()| config.train.check_sizes())
+            .map_err(|e| UsageError(e.to_string()))?;
         Ok(config)
     }
 }

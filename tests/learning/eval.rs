@@ -226,7 +226,7 @@ fn eval(extra: &[&str]) -> std::process::Output {
         "ddim",
         "--steps",
         "4",
-        "--limit",
+        "--windows",
         "12",
     ];
     args.extend(extra);

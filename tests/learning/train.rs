@@ -212,7 +212,7 @@ fn tiny_trained_on_eight_windows_generates_them_back_smoothly() {
             s(fixture()),
             "--split",
             "train",
-            "--limit",
+            "--windows",
             "8",
             "--runs",
             "1",

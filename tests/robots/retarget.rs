@@ -540,6 +540,138 @@ fn bad_input_gets_a_clear_error_and_an_unreachable_box_still_a_trajectory() {
     );
 }
 
+/// The files in `dir` (none when it does not exist).
+fn files_in(dir: &Path) -> Vec<String> {
+    match std::fs::read_dir(dir) {
+        Ok(entries) => {
+            let mut names: Vec<String> = entries
+                .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+                .collect();
+            names.sort();
+            names
+        }
+        Err(_) => Vec::new(),
+    }
+}
+
+/// Issue 20: hostile URDFs, rates and boxes are refused with the file, the
+/// value and the limit named, and a failed run leaves no output file.
+#[test]
+fn hostile_urdfs_rates_and_boxes_are_refused_and_leave_no_output() {
+    let dir = tempfile::tempdir().unwrap();
+    let motion_path = dir.path().join("swing.parquet");
+    let mut motion = swing_motion(&motion_path);
+    let out = dir.path().join("out");
+    let with_urdf = |name: &str, text: String| {
+        let path = dir.path().join(name);
+        std::fs::write(&path, text).unwrap();
+        [
+            "--robot".to_string(),
+            "demo".into(),
+            "--urdf".into(),
+            path.to_str().unwrap().into(),
+        ]
+    };
+    let check = |args: &[String], code: i32, message: &str| {
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        assert_fails(&motion_path, &out, &args, code, message);
+        assert_eq!(files_in(&out), Vec::<String>::new(), "{args:?} left output");
+    };
+    let closing = "</robot>";
+    assert!(DEMO_URDF.contains(closing));
+
+    // A loop of joints (head → torso closes torso → head): it used to
+    // retarget with exit 0, the loop being off the arms' paths.
+    let looped = DEMO_URDF.replace(
+        closing,
+        r#"<joint name="demo_loop" type="fixed"><parent link="head"/><child link="torso"/></joint></robot>"#,
+    );
+    check(
+        &with_urdf("loop.urdf", looped),
+        2,
+        "loop.urdf: joint `neck_fixed` closes a loop of joints (neck_fixed → demo_loop) \
+         through link `head`; a URDF's joints must form a tree",
+    );
+    // A joint naming a link the URDF does not define.
+    let ghost = DEMO_URDF.replace(
+        closing,
+        r#"<link name="hat"/><joint name="extra" type="fixed"><parent link="ghost"/><child link="hat"/></joint></robot>"#,
+    );
+    check(
+        &with_urdf("ghost.urdf", ghost),
+        2,
+        "ghost.urdf: joint `extra` names parent link `ghost`, which the URDF does not define",
+    );
+    // A NaN origin: once reported as `robots/demo.toml: scale NaN`.
+    let elbow = r#"<origin xyz="0 0 -0.30" rpy="0 0 0"/>"#;
+    assert!(DEMO_URDF.contains(elbow));
+    let nan = DEMO_URDF.replacen(elbow, r#"<origin xyz="0 0 NaN" rpy="0 0 0"/>"#, 1);
+    check(
+        &with_urdf("nan.urdf", nan),
+        2,
+        "nan.urdf: joint `left_elbow_joint`: origin xyz [0.0, 0.0, NaN] is not finite",
+    );
+
+    // A control rate beyond the cap (it aborted on a 755 GB allocation).
+    let demo = |extra: &[&str]| -> Vec<String> {
+        ["--robot", "demo"]
+            .iter()
+            .chain(extra)
+            .map(|s| s.to_string())
+            .collect()
+    };
+    check(
+        &demo(&["--rate", "1e9"]),
+        2,
+        "--rate is 1000000000 Hz, above the limit max_control_rate = 1000 \
+         (raise it with --limit max_control_rate=VALUE)",
+    );
+    // Boxes beyond reach: refused before any work (they overflowed, and
+    // left trajectory.* and summary.json behind).
+    for (box_, bound) in [
+        ("--workspace=-1e300,1e300,-1,1,-1,1", "lx = -1e300"),
+        ("--workspace=-0.5,0.5,-0.5,0.5,0,300", "uz = 300"),
+    ] {
+        check(
+            &demo(&[box_]),
+            2,
+            &format!("--workspace: workspace bound {bound} puts a face"),
+        );
+    }
+    assert_fails(
+        &motion_path,
+        &out,
+        &["--robot", "demo", "--workspace=-0.5,0.5,-0.5,0.5,0,300"],
+        2,
+        "beyond the limit of ±100 m",
+    );
+    // The motion file's own box: bad data, exit 1, naming the file.
+    motion.workspace = Some([-0.5, 0.5, -0.5, 0.5, 0.0, 1e6]);
+    let far = dir.path().join("far.parquet");
+    motion.write(&far).unwrap();
+    assert_fails(
+        &far,
+        &out,
+        &["--robot", "demo"],
+        1,
+        "far.parquet: the motion file's box: workspace bound uz = 1000000 puts a face",
+    );
+    assert_eq!(files_in(&out), Vec::<String>::new());
+
+    // An output that cannot be written (a directory where a figure goes):
+    // none of the run's files stay, an earlier run's other files do.
+    std::fs::create_dir_all(out.join("wrists_side.png").join("x")).unwrap();
+    std::fs::write(out.join("notes.txt"), "mine").unwrap();
+    assert_fails(
+        &motion_path,
+        &out,
+        &["--robot", "demo"],
+        1,
+        "wrists_side.png",
+    );
+    assert_eq!(files_in(&out), ["notes.txt", "wrists_side.png"]);
+}
+
 /// Writes configurations as a trajectory CSV (time_s, then joints).
 fn write_trajectory(path: &Path, profile: &Profile, configurations: &[Vec<f64>]) {
     let mut writer = csv::Writer::from_path(path).unwrap();

@@ -15,6 +15,8 @@ use std::path::{Path, PathBuf};
 
 use nalgebra::{Matrix3, Rotation3, Unit, Vector3};
 
+use gestadapt_formats::limits::{limits, LimitError};
+
 /// Why a URDF cannot serve a profile.
 #[derive(Debug, thiserror::Error)]
 pub enum KinematicsError {
@@ -54,6 +56,33 @@ pub enum KinematicsError {
     },
     #[error("{path}: link `{link}` is the child of two joints")]
     TwoParents { path: PathBuf, link: String },
+    #[error("{path}: joint `{joint}` names {end} link `{link}`, which the URDF does not define")]
+    UndefinedLink {
+        path: PathBuf,
+        joint: String,
+        /// `parent` or `child`.
+        end: &'static str,
+        link: String,
+    },
+    #[error("{path}: joint `{joint}` closes a loop of joints ({cycle}) through link `{link}`; a URDF's joints must form a tree")]
+    Loop {
+        path: PathBuf,
+        joint: String,
+        /// The child link of `joint`, which is also its ancestor.
+        link: String,
+        /// The joints of the loop, from `joint` up, joined by ` → `.
+        cycle: String,
+    },
+    #[error("{path}: joint `{joint}`: {field} {value} is not finite")]
+    NonFinite {
+        path: PathBuf,
+        joint: String,
+        /// The URDF attribute, e.g. `origin xyz` or `limit upper`.
+        field: &'static str,
+        value: String,
+    },
+    #[error("{path}: {source}")]
+    TooLarge { path: PathBuf, source: LimitError },
     #[error("{path}: {count} variables; at most 64 are supported")]
     TooManyVariables { path: PathBuf, count: usize },
 }
@@ -266,6 +295,18 @@ struct Builder<'a> {
 
 impl<'a> Builder<'a> {
     fn new(robot: &'a urdf_rs::Robot, path: &'a Path) -> Result<Builder<'a>, KinematicsError> {
+        let too_large = |source| KinematicsError::TooLarge {
+            path: path.to_path_buf(),
+            source,
+        };
+        let caps = limits();
+        caps.check_joints("the URDF's joint count", robot.joints.len())
+            .map_err(too_large)?;
+        caps.check_joints("the URDF's link count", robot.links.len())
+            .map_err(too_large)?;
+        for joint in &robot.joints {
+            check_finite(joint, path)?;
+        }
         let mut parent_joint = HashMap::new();
         for joint in &robot.joints {
             if parent_joint
@@ -278,12 +319,20 @@ impl<'a> Builder<'a> {
                 });
             }
         }
-        let mut links: HashMap<&str, ()> =
-            robot.links.iter().map(|l| (l.name.as_str(), ())).collect();
+        let links: HashMap<&str, ()> = robot.links.iter().map(|l| (l.name.as_str(), ())).collect();
         for joint in &robot.joints {
-            links.insert(joint.parent.link.as_str(), ());
-            links.insert(joint.child.link.as_str(), ());
+            for (end, link) in [("parent", &joint.parent.link), ("child", &joint.child.link)] {
+                if !links.contains_key(link.as_str()) {
+                    return Err(KinematicsError::UndefinedLink {
+                        path: path.to_path_buf(),
+                        joint: joint.name.clone(),
+                        end,
+                        link: link.clone(),
+                    });
+                }
+            }
         }
+        check_tree(&robot.joints, &parent_joint, path)?;
         Ok(Builder {
             path,
             links,
@@ -310,7 +359,8 @@ impl<'a> Builder<'a> {
                 }
             }
             if joints.len() > self.parent_joint.len() {
-                // A cycle in the joint graph: report it as not reaching the base.
+                // A cycle in the joint graph, which `check_tree` refuses
+                // first; kept so that the walk always ends.
                 return Err(KinematicsError::NotBelowBase {
                     path: self.path.to_path_buf(),
                     link: link.to_string(),
@@ -487,6 +537,85 @@ impl Builder<'_> {
     }
 }
 
+/// Every number of a joint's origin, axis and limit is finite: a NaN would
+/// otherwise surface far from its cause (as a NaN scale or trajectory).
+fn check_finite(joint: &urdf_rs::Joint, path: &Path) -> Result<(), KinematicsError> {
+    let limit = &joint.limit;
+    let vectors: [(&'static str, [f64; 3]); 3] = [
+        ("origin xyz", *joint.origin.xyz),
+        ("origin rpy", *joint.origin.rpy),
+        ("axis xyz", *joint.axis.xyz),
+    ];
+    let scalars: [(&'static str, f64); 4] = [
+        ("limit lower", limit.lower),
+        ("limit upper", limit.upper),
+        ("limit velocity", limit.velocity),
+        ("limit effort", limit.effort),
+    ];
+    let bad = |field, value| KinematicsError::NonFinite {
+        path: path.to_path_buf(),
+        joint: joint.name.clone(),
+        field,
+        value,
+    };
+    for (field, v) in vectors {
+        if !v.iter().all(|x| x.is_finite()) {
+            return Err(bad(field, format!("{v:?}")));
+        }
+    }
+    for (field, v) in scalars {
+        if !v.is_finite() {
+            return Err(bad(field, v.to_string()));
+        }
+    }
+    Ok(())
+}
+
+/// No joint closes a loop. Each link has at most one parent joint
+/// (`parent_joint`, by child link), so a loop is a walk up from some link
+/// that comes back to a link it passed; each link is walked over once.
+fn check_tree(
+    joints: &[urdf_rs::Joint],
+    parent_joint: &HashMap<&str, &urdf_rs::Joint>,
+    path: &Path,
+) -> Result<(), KinematicsError> {
+    // 1: on the walk now under way; 2: known to reach a root.
+    let mut state: HashMap<&str, u8> = HashMap::with_capacity(joints.len() * 2);
+    for joint in joints {
+        let mut walk = Vec::new();
+        let mut at = joint.child.link.as_str();
+        loop {
+            match state.get(at) {
+                Some(2) => break,
+                Some(_) => {
+                    let from = walk.iter().position(|l| *l == at).unwrap_or(0);
+                    let cycle: Vec<&str> = walk[from..]
+                        .iter()
+                        .map(|l| parent_joint[l].name.as_str())
+                        .collect();
+                    return Err(KinematicsError::Loop {
+                        path: path.to_path_buf(),
+                        joint: cycle[0].to_string(),
+                        link: at.to_string(),
+                        cycle: cycle.join(" → "),
+                    });
+                }
+                None => {}
+            }
+            state.insert(at, 1);
+            walk.push(at);
+            match parent_joint.get(at) {
+                Some(up) => at = up.parent.link.as_str(),
+                None => break,
+            }
+        }
+        for link in walk {
+            state.insert(link, 2);
+        }
+    }
+    Ok(())
+}
+
 /// The transform of a joint's `<origin>`.
 fn origin(joint: &urdf_rs::Joint) -> Pose {
     let [roll, pitch, yaw] = *joint.origin.rpy;
@@ -647,5 +776,117 @@ mod tests {
         let broken =
             Kinematics::from_urdf_str("<robot>", Path::new("arm.urdf"), "base", &links, &[]);
         assert!(message(broken).starts_with("arm.urdf: cannot read the URDF: "));
+    }
+
+    /// `ARM` with `extra` added before its closing tag, resolved for the tip.
+    fn arm_with(extra: &str) -> Result<Kinematics, KinematicsError> {
+        let text = ARM.replace("</robot>", &format!("{extra}</robot>"));
+        let links = [("tip", "the tip".to_string())];
+        Kinematics::from_urdf_str(&text, Path::new("arm.urdf"), "base", &links, &["shoulder"])
+    }
+
+    #[test]
+    fn a_loop_of_joints_is_refused_naming_the_file_the_joints_and_the_link() {
+        // tip → base closes base → upper → fore → tip; the tip's own path
+        // from the base is still there, so only a whole-tree check sees it.
+        let looped =
+            r#"<joint name="back" type="fixed"><parent link="tip"/><child link="base"/></joint>"#;
+        assert_eq!(
+            arm_with(looped).unwrap_err().to_string(),
+            "arm.urdf: joint `shoulder` closes a loop of joints (shoulder → back → hand → elbow) \
+             through link `upper`; a URDF's joints must form a tree"
+        );
+        // A joint that is its own parent, off every path the profile uses.
+        let own = r#"<link name="x"/><joint name="self" type="fixed"><parent link="x"/><child link="x"/></joint>"#;
+        assert_eq!(
+            arm_with(own).unwrap_err().to_string(),
+            "arm.urdf: joint `self` closes a loop of joints (self) through link `x`; \
+             a URDF's joints must form a tree"
+        );
+    }
+
+    #[test]
+    fn a_joint_naming_an_undefined_link_is_refused() {
+        let ghost =
+            r#"<joint name="extra" type="fixed"><parent link="tip"/><child link="ghost"/></joint>"#;
+        assert_eq!(
+            arm_with(ghost).unwrap_err().to_string(),
+            "arm.urdf: joint `extra` names child link `ghost`, which the URDF does not define"
+        );
+        let orphan = r#"<joint name="up" type="fixed"><parent link="sky"/><child link="elsewhere"/></joint>"#;
+        // `elsewhere` already has a parent; a fresh child shows the parent end.
+        let orphan = orphan.replace("elsewhere", "fresh");
+        let text = format!(r#"<link name="fresh"/>{orphan}"#);
+        assert_eq!(
+            arm_with(&text).unwrap_err().to_string(),
+            "arm.urdf: joint `up` names parent link `sky`, which the URDF does not define"
+        );
+    }
+
+    #[test]
+    fn a_non_finite_number_in_any_joint_is_refused_naming_the_joint_and_the_field() {
+        let cases = [
+            (
+                r#"<origin xyz="0.3 0 0"/>"#,
+                r#"<origin xyz="0.3 nan 0"/>"#,
+                "joint `elbow`: origin xyz [0.3, NaN, 0.0] is not finite",
+            ),
+            (
+                r#"rpy="0.3 -0.2 0.5""#,
+                r#"rpy="0.3 inf 0.5""#,
+                "joint `slide`: origin rpy [0.3, inf, 0.5] is not finite",
+            ),
+            (
+                r#"<axis xyz="0 0 2"/>"#,
+                r#"<axis xyz="0 NaN 2"/>"#,
+                "joint `shoulder`: axis xyz [0.0, NaN, 2.0] is not finite",
+            ),
+            (
+                r#"lower="-1" upper="1" velocity="1"/>
+      </joint>
+    </robot>"#,
+                r#"lower="-1" upper="NaN" velocity="1"/>
+      </joint>
+    </robot>"#,
+                "joint `other`: limit upper NaN is not finite",
+            ),
+            (
+                r#"velocity="3""#,
+                r#"velocity="-inf""#,
+                "joint `shoulder`: limit velocity -inf is not finite",
+            ),
+        ];
+        let links = [("tip", "the tip".to_string())];
+        for (from, to, message) in cases {
+            assert!(ARM.contains(from), "{from}");
+            let text = ARM.replace(from, to);
+            let e = Kinematics::from_urdf_str(&text, Path::new("arm.urdf"), "base", &links, &[])
+                .unwrap_err();
+            assert_eq!(e.to_string(), format!("arm.urdf: {message}"));
+        }
+    }
+
+    #[test]
+    fn a_urdf_with_more_joints_than_the_limit_is_refused() {
+        let cap = limits().max_joints;
+        let mut extra = String::new();
+        for i in 0..cap {
+            let parent = if i == 0 {
+                "tip".to_string()
+            } else {
+                format!("l{}", i - 1)
+            };
+            extra.push_str(&format!(
+                r#"<link name="l{i}"/><joint name="j{i}" type="fixed"><parent link="{parent}"/><child link="l{i}"/></joint>"#
+            ));
+        }
+        assert_eq!(
+            arm_with(&extra).unwrap_err().to_string(),
+            format!(
+                "arm.urdf: the URDF's joint count is {} joints, above the limit max_joints = \
+                 {cap} (raise it with --limit max_joints=VALUE)",
+                cap + 6
+            )
+        );
     }
 }

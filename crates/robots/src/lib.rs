@@ -37,8 +37,16 @@ pub enum RetargetError {
     Target(#[from] TargetError),
     #[error(transparent)]
     Workspace(#[from] WorkspaceError),
-    #[error("{path}: control rate {rate_hz} Hz must be positive")]
-    Rate { path: PathBuf, rate_hz: f64 },
+    #[error("{path}: {source}")]
+    Rate {
+        path: PathBuf,
+        source: gestadapt_formats::limits::LimitError,
+    },
+    #[error("{path}: the motion file's box: {source}")]
+    Reach {
+        path: PathBuf,
+        source: workspace::ReachError,
+    },
     #[error("{path}: the QP failed at tick {tick}: {source}")]
     Qp {
         path: PathBuf,
@@ -162,12 +170,14 @@ pub fn retarget(
 ) -> Result<Retargeted, RetargetError> {
     let frames = targets::from_motion(motion, path)?;
     let rate_hz = options.rate_hz.unwrap_or(motion.fps);
-    if !(rate_hz.is_finite() && rate_hz > 0.0) {
-        return Err(RetargetError::Rate {
+    // The trajectory holds duration × rate ticks: a rate beyond the cap
+    // would size it without bound.
+    gestadapt_formats::limits::limits()
+        .check_control_rate("the control rate", rate_hz)
+        .map_err(|source| RetargetError::Rate {
             path: path.to_path_buf(),
-            rate_hz,
-        });
-    }
+            source,
+        })?;
     let ticks = targets::resample(&frames, motion.fps, rate_hz);
     let period_s = 1.0 / rate_hz;
     let (normalised, source) = match (options.workspace, motion.workspace) {
@@ -175,7 +185,15 @@ pub fn retarget(
         (None, Some(b)) => (Some(NormalisedBox::new(b.map(f64::from))?), "motion file"),
         (None, None) => (None, ""),
     };
-    let workspace = normalised.map(|b| WorkspaceBox::new(b, profile));
+    // A `--workspace` box is checked by the caller too, as a usage error;
+    // here a motion file's own box is, naming the file.
+    let workspace = normalised
+        .map(|b| WorkspaceBox::checked(b, profile))
+        .transpose()
+        .map_err(|source| RetargetError::Reach {
+            path: path.to_path_buf(),
+            source,
+        })?;
     let qp_error = |(tick, source)| RetargetError::Qp {
         path: path.to_path_buf(),
         tick,

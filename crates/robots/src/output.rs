@@ -3,10 +3,12 @@
 //! radians, or metres for a prismatic joint, named as in the URDF),
 //! `summary.json`, and two figures of the wrist paths in the robot base
 //! frame, front (y–z) and side (x–z), with the box drawn and the paths
-//! without it beside those with it. Each file goes through a temporary
-//! file and a rename.
+//! without it beside those with it. Every file is first written in full to
+//! a temporary file beside its target; only when all five are written are
+//! they renamed into place, so a run that fails leaves none of its files.
 
 use std::fs::File;
+use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
@@ -15,6 +17,7 @@ use arrow::datatypes::{DataType, Field, Schema};
 use parquet::arrow::ArrowWriter;
 use parquet::basic::{Compression, ZstdLevel};
 use parquet::file::properties::WriterProperties;
+use tempfile::NamedTempFile;
 
 use super::Retargeted;
 
@@ -49,25 +52,52 @@ pub const FILES: [&str; 5] = [
     "wrists_side.png",
 ];
 
-/// Writes the three files into `dir` (created if needed).
+/// A file written in full under a temporary name, and where it goes.
+struct Staged {
+    temp: NamedTempFile,
+    path: PathBuf,
+}
+
+/// Writes the five files into `dir` (created if needed), all or none.
 pub fn write(dir: &Path, result: &Retargeted) -> Result<(), OutputError> {
     let io = |path: &Path| {
         let path = path.to_path_buf();
         move |source| OutputError::Io { path, source }
     };
     std::fs::create_dir_all(dir).map_err(io(dir))?;
-    write_parquet(&dir.join(FILES[0]), result)?;
-    write_csv(&dir.join(FILES[1]), result)?;
+    let mut staged = vec![
+        stage_parquet(&dir.join(FILES[0]), result)?,
+        stage_csv(&dir.join(FILES[1]), result)?,
+    ];
     let summary = dir.join(FILES[2]);
     let mut json = serde_json::to_vec_pretty(&result.summary).expect("the summary serialises");
     json.push(b'\n');
-    gestadapt_formats::atomic::write(&summary, &json).map_err(io(&summary))?;
-    write_figures(dir, result)?;
+    let mut temp = gestadapt_formats::atomic::temp_beside(&summary).map_err(io(&summary))?;
+    temp.write_all(&json).map_err(io(&summary))?;
+    temp.as_file().sync_all().map_err(io(&summary))?;
+    staged.push(Staged {
+        temp,
+        path: summary,
+    });
+    staged.extend(stage_figures(dir, result)?);
+    // Every file is whole: only renames are left. Should one fail, those
+    // already renamed are removed again, so that no file of this run stays
+    // beside the (other) files of an earlier one.
+    let mut placed: Vec<PathBuf> = Vec::new();
+    for Staged { temp, path } in staged {
+        if let Err(e) = temp.persist(&path) {
+            for done in &placed {
+                let _ = std::fs::remove_file(done);
+            }
+            return Err(io(&path)(e.error));
+        }
+        placed.push(path);
+    }
     Ok(())
 }
 
 /// The wrist paths seen from the front (y, z) and the side (x, z).
-fn write_figures(dir: &Path, result: &Retargeted) -> Result<(), OutputError> {
+fn stage_figures(dir: &Path, result: &Retargeted) -> Result<Vec<Staged>, OutputError> {
     use gestadapt_pictures::plot::{scatter, Series};
     let robot = &result.summary.robot;
     let wrists = |run: &super::solve::Run, axis: usize, label: &str| Series {
@@ -78,6 +108,7 @@ fn write_figures(dir: &Path, result: &Retargeted) -> Result<(), OutputError> {
             .flat_map(|t| t.wrists_m.iter().map(|w| [w[axis] as f32, w.z as f32]))
             .collect(),
     };
+    let mut staged = Vec::new();
     for (file, axis, name, view) in [
         (FILES[3], 1, "y (m, robot's left)", "front"),
         (FILES[4], 0, "x (m, forward)", "side"),
@@ -102,9 +133,19 @@ fn write_figures(dir: &Path, result: &Retargeted) -> Result<(), OutputError> {
             });
         }
         let title = format!("{robot}: wrist paths, {view} view (base frame)");
-        scatter(&dir.join(file), &title, name, "z (m, up)", &series)?;
+        // The plotter writes its own temporary file and renames it onto
+        // ours; ours is renamed into place with the others.
+        let path = dir.join(file);
+        let temp = gestadapt_formats::atomic::temp_beside_with_suffix(&path, ".png").map_err(
+            |source| OutputError::Io {
+                path: path.clone(),
+                source,
+            },
+        )?;
+        scatter(temp.path(), &title, name, "z (m, up)", &series)?;
+        staged.push(Staged { temp, path });
     }
-    Ok(())
+    Ok(staged)
 }
 
 /// Points along a rectangle's edges, dense enough to read as its outline.
@@ -123,7 +164,7 @@ fn rectangle(lower: (f64, f64), upper: (f64, f64)) -> Vec<[f32; 2]> {
         .collect()
 }
 
-fn write_parquet(path: &Path, result: &Retargeted) -> Result<(), OutputError> {
+fn stage_parquet(path: &Path, result: &Retargeted) -> Result<Staged, OutputError> {
     let io = |source| OutputError::Io {
         path: path.to_path_buf(),
         source,
@@ -168,11 +209,13 @@ fn write_parquet(path: &Path, result: &Retargeted) -> Result<(), OutputError> {
     writer.write(&batch).map_err(pq)?;
     writer.close().map_err(pq)?;
     temp.as_file().sync_all().map_err(io)?;
-    temp.persist(path).map_err(|e| io(e.error))?;
-    Ok(())
+    Ok(Staged {
+        temp,
+        path: path.to_path_buf(),
+    })
 }
 
-fn write_csv(path: &Path, result: &Retargeted) -> Result<(), OutputError> {
+fn stage_csv(path: &Path, result: &Retargeted) -> Result<Staged, OutputError> {
     let io = |source| OutputError::Io {
         path: path.to_path_buf(),
         source,
@@ -197,6 +240,8 @@ fn write_csv(path: &Path, result: &Retargeted) -> Result<(), OutputError> {
         writer.flush().map_err(io)?;
     }
     temp.as_file().sync_all().map_err(io)?;
-    temp.persist(path).map_err(|e| io(e.error))?;
-    Ok(())
+    Ok(Staged {
+        temp,
+        path: path.to_path_buf(),
+    })
 }

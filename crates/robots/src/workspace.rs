@@ -18,9 +18,80 @@ pub struct WorkspaceBox {
     pub upper_m: Vector3<f64>,
 }
 
-pub use gestadapt_dataset::workspace::{NormalisedBox, WorkspaceError};
+pub use gestadapt_dataset::workspace::{NormalisedBox, WorkspaceError, BOUND_NAMES};
+
+/// Farthest a box face may lie from the robot's base origin, metres. No
+/// robot reaches a tenth of it; a bound beyond it is a typo or hostile
+/// (±1e300 overflows the distances), and is refused before any work.
+pub const MAX_REACH_M: f64 = 100.0;
+
+/// A box that lies beyond [`MAX_REACH_M`] once placed on the robot.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error(
+    "workspace bound {name} = {} puts a face {} m from the robot's base \
+     ({unit_m:.3} m per unit), beyond the limit of ±{MAX_REACH_M} m",
+    number_text(*.value),
+    metres_text(*.metres)
+)]
+pub struct ReachError {
+    /// The bound's name (`lx` … `uz`).
+    pub name: &'static str,
+    /// The bound, normalised.
+    pub value: f64,
+    /// Where its face lands on the robot, metres from the base origin.
+    pub metres: f64,
+    /// Metres per normalised unit on this robot.
+    pub unit_m: f64,
+}
+
+/// A bound as people write it: `3.5`, or `1e300` when huge or tiny.
+fn number_text(value: f64) -> String {
+    if value == 0.0 || (1e-4..1e15).contains(&value.abs()) {
+        value.to_string()
+    } else {
+        format!("{value:e}")
+    }
+}
+
+/// Metres as people read them: `114.0`, or `5.700e299` when huge.
+fn metres_text(metres: f64) -> String {
+    if metres.abs() < 1e6 {
+        format!("{metres:.1}")
+    } else {
+        format!("{metres:.3e}")
+    }
+}
 
 impl WorkspaceBox {
+    /// [`WorkspaceBox::new`], refusing a box with a face beyond
+    /// [`MAX_REACH_M`] of the base origin (the error names the bound).
+    pub fn checked(
+        normalised: NormalisedBox,
+        profile: &Profile,
+    ) -> Result<WorkspaceBox, ReachError> {
+        let placed = WorkspaceBox::new(normalised, profile);
+        let bounds = normalised.bounds();
+        // Stored order lx, ux, ly, uy, lz, uz; robot axes: x ← z, y ← x, z ← y.
+        let robot_axis = [1, 1, 2, 2, 0, 0];
+        for (i, &name) in BOUND_NAMES.iter().enumerate() {
+            let axis = robot_axis[i];
+            let metres = if i % 2 == 0 {
+                placed.lower_m[axis]
+            } else {
+                placed.upper_m[axis]
+            };
+            if !(metres.is_finite() && metres.abs() <= MAX_REACH_M) {
+                return Err(ReachError {
+                    name,
+                    value: bounds[i],
+                    metres,
+                    unit_m: profile.scale * ARM_LENGTH_M,
+                });
+            }
+        }
+        Ok(placed)
+    }
+
     /// Registers a normalised box on `profile`'s robot: canonical x (left)
     /// → robot y, y (up) → z, z (forward) → x, scaled by the robot's arm
     /// length and placed at its workspace origin.
@@ -78,6 +149,31 @@ mod tests {
         assert_eq!(b.distance_m(&((lower + upper) / 2.0)), 0.0);
         let beyond = Vector3::new(upper.x + 0.03, (lower.y + upper.y) / 2.0, lower.z - 0.04);
         assert!((b.distance_m(&beyond) - 0.05).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_box_beyond_the_reach_limit_is_refused_naming_the_bound() {
+        let profile = demo();
+        let far = NormalisedBox::new([-0.1, 0.2, -0.3, 0.4, 0.5, 1e300]).unwrap();
+        let e = WorkspaceBox::checked(far, &profile).unwrap_err();
+        assert_eq!((e.name, e.value), ("uz", 1e300));
+        let text = e.to_string();
+        assert!(
+            text.starts_with("workspace bound uz = 1e300 puts a face 5.700e299 m")
+                && text.ends_with("beyond the limit of ±100 m"),
+            "{text}"
+        );
+        let left = NormalisedBox::new([-1e6, 0.2, -0.3, 0.4, 0.5, 0.6]).unwrap();
+        assert_eq!(
+            WorkspaceBox::checked(left, &profile).unwrap_err().name,
+            "lx"
+        );
+        // Every real box passes, and is the unchecked one.
+        let b = NormalisedBox::new([-1.0, 1.0, -1.0, 1.0, -1.0, 1.0]).unwrap();
+        assert_eq!(
+            WorkspaceBox::checked(b, &profile).unwrap(),
+            WorkspaceBox::new(b, &profile)
+        );
     }
 
     #[test]

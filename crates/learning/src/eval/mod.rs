@@ -332,6 +332,10 @@ pub struct Progress {
     pub total: u64,
 }
 
+/// Most runs one evaluation takes (the paper reports 5): each generates
+/// every window again.
+pub const MAX_RUNS: usize = 1000;
+
 /// Runs the evaluation.
 pub fn evaluate(options: &EvalOptions, on: &mut dyn FnMut(Progress)) -> Result<Report, EvalError> {
     if options.models.is_empty() || options.guidance.is_empty() || options.runs == 0 {
@@ -339,6 +343,15 @@ pub fn evaluate(options: &EvalOptions, on: &mut dyn FnMut(Progress)) -> Result<R
             "eval needs at least one checkpoint, one guidance value and one run".into(),
         ));
     }
+    if options.runs > MAX_RUNS {
+        return Err(EvalError::Request(format!(
+            "{} runs is above the most an evaluation takes, {MAX_RUNS}",
+            options.runs
+        )));
+    }
+    gestadapt_formats::limits::limits()
+        .check_batch("the batch", options.batch)
+        .map_err(|e| EvalError::Request(e.to_string()))?;
     let extractor = Extractor::load(&options.fgd)?;
     let split = Split::open(&options.shards, &options.split)?;
     if split.entries.len() < 2 {

@@ -30,6 +30,7 @@ use crate::model::config::{ConfigError, TrainConfig};
 use crate::model::data::{Moments, Normaliser};
 use crate::model::params::{self, Params, ParamsError};
 use crate::optimizer::{learning_rate, AdamW};
+use crate::train::LossMeans;
 use gestadapt_dataset::features::FEATURE_DIM;
 use gestadapt_dataset::rng::Rng;
 use gestadapt_dataset::shard::manifest::BuildJson;
@@ -222,6 +223,7 @@ pub fn train(options: &TrainOptions, on: &mut dyn FnMut(Event)) -> Result<Outcom
     let config = &options.config;
     config
         .validate()
+        .and_then(|()| config.train.check_sizes())
         .map_err(|e| FgdError::Request(e.to_string()))?;
     let t = &config.train;
     if options.out.join(FILE).exists() {
@@ -277,7 +279,7 @@ pub fn train(options: &TrainOptions, on: &mut dyn FnMut(Event)) -> Result<Outcom
         windows: reader.windows(),
         parameters: params.count(),
     });
-    let mut losses = Vec::new();
+    let mut losses = LossMeans::default();
     let mut last_held_out = None;
     for step in 1..=t.steps {
         let windows: Vec<Vec<f32>> = (0..t.batch)
@@ -312,7 +314,7 @@ pub fn train(options: &TrainOptions, on: &mut dyn FnMut(Event)) -> Result<Outcom
                 step,
                 config: config.clone(),
                 shards: shards.clone(),
-                train_loss: mean(&losses[losses.len().saturating_sub(10)..]),
+                train_loss: losses.last(),
                 held_out_loss: last_held_out,
                 held_out_windows: held_out_windows.len(),
             };
@@ -327,17 +329,13 @@ pub fn train(options: &TrainOptions, on: &mut dyn FnMut(Event)) -> Result<Outcom
         steps: t.steps,
         windows: reader.windows(),
         parameters: params.count(),
-        first_loss: mean(&losses[..losses.len().min(10)]),
-        last_loss: mean(&losses[losses.len().saturating_sub(10)..]),
+        first_loss: losses.first(),
+        last_loss: losses.last(),
         held_out_loss: last_held_out,
         held_out_windows: held_out_windows.len(),
         seconds: began.elapsed().as_secs_f64(),
         checkpoint: options.out.join(FILE),
     })
-}
-
-fn mean(xs: &[f64]) -> Option<f64> {
-    (!xs.is_empty()).then(|| xs.iter().sum::<f64>() / xs.len() as f64)
 }
 
 const WEIGHT: &str = "model/";

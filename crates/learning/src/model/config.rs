@@ -147,6 +147,16 @@ pub enum ConfigError {
     Invalid(String),
 }
 
+/// Most windows a shuffle buffer or a normalisation sample may hold
+/// (`train.shuffle_buffer`, `train.stats_windows`): each window is about
+/// 90 kB with its audio, so this is some 6 GB; the presets use 4096 and
+/// 20000.
+pub const MAX_BUFFERED_WINDOWS: usize = 1 << 16;
+
+/// Most diffusion steps a schedule may have (`diffusion.steps`; the paper
+/// uses 500): the schedule and the samplers hold a few values per step.
+pub const MAX_DIFFUSION_STEPS: usize = 100_000;
+
 /// The presets by name, as shipped in `configs/`.
 pub const PRESETS: [(&str, &str); 2] = [
     ("paper", include_str!("../../../../configs/paper.toml")),
@@ -189,7 +199,7 @@ impl Config {
         let d = &self.diffusion;
         let checks: [(bool, &str); 7] = [
             (
-                m.d_model > 0 && m.heads > 0 && m.d_model % m.heads == 0,
+                m.d_model > 0 && m.heads > 0 && m.d_model.is_multiple_of(m.heads),
                 "model.d_model must be a positive multiple of model.heads",
             ),
             (m.blocks > 0, "model.blocks must be at least 1"),
@@ -202,10 +212,13 @@ impl Config {
                 "model.audio_channels must be positive",
             ),
             (
-                m.time_dim >= 2 && m.time_dim % 2 == 0,
+                m.time_dim >= 2 && m.time_dim.is_multiple_of(2),
                 "model.time_dim must be even and at least 2",
             ),
-            (d.steps >= 2, "diffusion.steps must be at least 2"),
+            (
+                (2..=MAX_DIFFUSION_STEPS).contains(&d.steps),
+                "diffusion.steps must be in 2..=100000",
+            ),
             (
                 0.0 < d.beta_start && d.beta_start <= d.beta_end && d.beta_end < 1.0,
                 "diffusion betas must satisfy 0 < beta_start <= beta_end < 1",
@@ -250,6 +263,29 @@ impl TrainConfig {
             ),
         ];
         first_failure(&checks)
+    }
+
+    /// The sizes that set a run's memory within their caps: `batch` within
+    /// the process's `max_batch` limit (`--limit`), `shuffle_buffer` and
+    /// `stats_windows` within [`MAX_BUFFERED_WINDOWS`]. Checked before a
+    /// run (new or resumed) allocates, not when a trained model is only
+    /// loaded to sample with.
+    pub fn check_sizes(&self) -> Result<(), ConfigError> {
+        gestadapt_formats::limits::limits()
+            .check_batch("train.batch", self.batch)
+            .map_err(|e| ConfigError::Invalid(e.to_string()))?;
+        for (name, windows) in [
+            ("train.shuffle_buffer", self.shuffle_buffer),
+            ("train.stats_windows", self.stats_windows),
+        ] {
+            if windows > MAX_BUFFERED_WINDOWS {
+                return Err(ConfigError::Invalid(format!(
+                    "{name} is {windows} windows, above the most a run may hold, \
+                     {MAX_BUFFERED_WINDOWS}"
+                )));
+            }
+        }
+        Ok(())
     }
 }
 
@@ -298,10 +334,43 @@ mod tests {
             err.starts_with("my.toml:") && err.contains("layers"),
             "{err}"
         );
+        let mut huge = Config::preset("tiny").unwrap();
+        huge.diffusion.steps = 1 << 40;
+        assert_eq!(
+            huge.validate().unwrap_err().to_string(),
+            "configuration: diffusion.steps must be in 2..=100000"
+        );
         assert_eq!(Representation::Holistic.dim(), 111);
         assert_eq!(
             Representation::Factorised.heads().iter().sum::<usize>(),
             123
         );
+    }
+
+    #[test]
+    fn sizes_that_set_a_runs_memory_are_capped() {
+        let paper = Config::preset("paper").unwrap();
+        paper.train.check_sizes().unwrap();
+        let mut t = paper.train.clone();
+        t.batch = 100_000_000;
+        assert_eq!(
+            t.check_sizes().unwrap_err().to_string(),
+            "configuration: train.batch is 100000000 windows, above the limit max_batch = 4096 \
+             (raise it with --limit max_batch=VALUE)"
+        );
+        let mut t = paper.train.clone();
+        t.shuffle_buffer = 1 << 30;
+        assert_eq!(
+            t.check_sizes().unwrap_err().to_string(),
+            "configuration: train.shuffle_buffer is 1073741824 windows, above the most a run \
+             may hold, 65536"
+        );
+        let mut t = paper.train;
+        t.stats_windows = MAX_BUFFERED_WINDOWS + 1;
+        assert!(t
+            .check_sizes()
+            .unwrap_err()
+            .to_string()
+            .contains("train.stats_windows is 65537"));
     }
 }

@@ -97,7 +97,7 @@ pub struct Attention {
 impl Attention {
     pub fn new(p: &mut Params, name: &str, d: usize, heads: usize) -> Made<Attention> {
         assert!(
-            d % heads == 0,
+            d.is_multiple_of(heads),
             "{d} channels do not split into {heads} heads"
         );
         Ok(Attention {

@@ -31,6 +31,14 @@ pub enum ParamsError {
         found: Vec<usize>,
         wanted: Vec<usize>,
     },
+    #[error("{}: tensor `{name}` holds {value} at element {index}; a checkpoint must hold finite numbers only (its run diverged, or the file is damaged)", path.display())]
+    NonFinite {
+        path: PathBuf,
+        name: String,
+        index: usize,
+        /// The value as read (`NaN`, `inf` or `-inf`).
+        value: String,
+    },
     #[error(transparent)]
     Candle(#[from] candle_core::Error),
 }
@@ -240,9 +248,73 @@ pub fn load(path: &Path) -> Result<Stored, ParamsError> {
     let (_, header) =
         safetensors::SafeTensors::read_metadata(&bytes).map_err(|e| format(e.to_string()))?;
     let metadata = header.metadata().clone().unwrap_or_default();
+    check_finite(path, &bytes)?;
     let tensors = candle_core::safetensors::load_buffer(&bytes, &Device::Cpu)
         .map_err(|e| format(e.to_string()))?;
     Ok((tensors, metadata))
+}
+
+/// Every floating-point value of a safetensors file is finite: one pass
+/// over the stored bytes, before any tensor is made. A NaN or infinite
+/// weight or optimiser moment would otherwise be trained on, or sampled
+/// with, silently. The first bad value (tensors in name order) is named.
+fn check_finite(path: &Path, bytes: &[u8]) -> Result<(), ParamsError> {
+    use safetensors::Dtype;
+    let file = safetensors::SafeTensors::deserialize(bytes).map_err(|e| ParamsError::Format {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    })?;
+    let mut tensors: Vec<_> = file.iter().collect();
+    tensors.sort_unstable_by(|a, b| a.0.cmp(b.0));
+    for (name, view) in tensors {
+        let data = view.data();
+        // (index, value) of the first non-finite element, by dtype.
+        let bad = match view.dtype() {
+            Dtype::F32 => data
+                .chunks_exact(4)
+                .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+                .enumerate()
+                .find(|(_, v)| !v.is_finite())
+                .map(|(i, v)| (i, f64::from(v))),
+            Dtype::F64 => data
+                .chunks_exact(8)
+                .map(|c| f64::from_le_bytes(c.try_into().expect("8 bytes")))
+                .enumerate()
+                .find(|(_, v)| !v.is_finite()),
+            // Half floats: all-ones exponent is ±inf or NaN.
+            Dtype::F16 | Dtype::BF16 => {
+                let exponent: u16 = if view.dtype() == Dtype::F16 {
+                    0x7c00
+                } else {
+                    0x7f80
+                };
+                data.chunks_exact(2)
+                    .map(|c| u16::from_le_bytes([c[0], c[1]]))
+                    .enumerate()
+                    .find(|(_, b)| b & exponent == exponent)
+                    .map(|(i, b)| {
+                        let infinite = b & !(exponent | 0x8000) == 0;
+                        let negative = b & 0x8000 != 0;
+                        let v = match (infinite, negative) {
+                            (false, _) => f64::NAN,
+                            (true, false) => f64::INFINITY,
+                            (true, true) => f64::NEG_INFINITY,
+                        };
+                        (i, v)
+                    })
+            }
+            _ => None,
+        };
+        if let Some((index, value)) = bad {
+            return Err(ParamsError::NonFinite {
+                path: path.to_path_buf(),
+                name: name.to_string(),
+                index,
+                value: value.to_string(),
+            });
+        }
+    }
+    Ok(())
 }
 
 /// Only the string metadata of a safetensors file, from its header: the
@@ -354,6 +426,51 @@ mod tests {
         let mut shaped = Params::loaded(&path, read, DType::F32, &Device::Cpu);
         let err = shaped.get("a.w", &[4, 3], Init::Constant(0.0)).unwrap_err();
         assert!(err.to_string().contains("has shape [3, 4]"), "{err}");
+    }
+
+    #[test]
+    fn a_non_finite_value_in_any_tensor_is_refused_naming_the_file_and_the_tensor() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("bad.safetensors");
+        let cpu = &Device::Cpu;
+        let good = Tensor::from_slice(&[1f32, -2.0, 3.0], 3, cpu).unwrap();
+        for (value, shown) in [
+            (f32::NAN, "NaN"),
+            (f32::INFINITY, "inf"),
+            (f32::NEG_INFINITY, "-inf"),
+        ] {
+            let bad = Tensor::from_slice(&[0f32, 1.0, 2.0, value, 4.0], 5, cpu).unwrap();
+            for (dtype, name) in [(DType::F32, "adam_v/block.w"), (DType::F64, "model/x")] {
+                let tensors = vec![
+                    ("model/a".to_string(), good.clone()),
+                    (name.to_string(), bad.to_dtype(dtype).unwrap()),
+                ];
+                save(&path, &tensors, HashMap::new()).unwrap();
+                let err = load(&path).unwrap_err().to_string();
+                assert_eq!(
+                    err,
+                    format!(
+                        "{}: tensor `{name}` holds {shown} at element 3; a checkpoint must hold \
+                         finite numbers only (its run diverged, or the file is damaged)",
+                        path.display()
+                    )
+                );
+            }
+            // Half floats too.
+            for dtype in [DType::F16, DType::BF16] {
+                let tensors = vec![("h".to_string(), bad.to_dtype(dtype).unwrap())];
+                save(&path, &tensors, HashMap::new()).unwrap();
+                let err = load(&path).unwrap_err().to_string();
+                assert!(
+                    err.contains(&format!("`h` holds {shown} at element 3")),
+                    "{err}"
+                );
+            }
+        }
+        // Finite values at the edges of the range load.
+        let edges = Tensor::from_slice(&[f32::MAX, f32::MIN, f32::MIN_POSITIVE, 0.0], 4, cpu);
+        save(&path, &[("e".to_string(), edges.unwrap())], HashMap::new()).unwrap();
+        assert!(load(&path).is_ok());
     }
 
     #[test]

@@ -241,6 +241,15 @@ fn resume(options: &TrainOptions, sums: Vec<String>) -> Result<Run, TrainError> 
     if let Some(steps) = options.steps {
         meta.config.train.steps = steps;
     }
+    // The checkpoint's batch and buffers size this run's memory (its weights
+    // and moments were checked finite as it was read).
+    meta.config
+        .train
+        .check_sizes()
+        .map_err(|e| CheckpointError::Invalid {
+            path: loaded.path.clone(),
+            message: e.to_string(),
+        })?;
     let (params, model) = loaded.model(DType::F32, &crate::model::device())?;
     let optimiser = loaded.optimiser(&params)?;
     let train = &meta.config.train;
@@ -288,6 +297,7 @@ fn fresh(options: &TrainOptions, sums: Vec<String>) -> Result<Run, TrainError> {
     }
     config
         .validate()
+        .and_then(|()| config.train.check_sizes())
         .map_err(|e| TrainError::Request(e.to_string()))?;
     let train = &config.train;
     let mut reader = Reader::open(
@@ -426,6 +436,43 @@ pub fn draw(rng: &mut Rng, schedule: &Schedule, batch: &Batch) -> (Vec<usize>, V
     (steps, noise)
 }
 
+/// The losses a run reports: the mean of its first and of its last (up
+/// to) [`LossMeans::KEPT`] updates, in constant memory however long it runs.
+#[derive(Clone, Debug, Default)]
+pub struct LossMeans {
+    first: Vec<f64>,
+    last: std::collections::VecDeque<f64>,
+}
+
+impl LossMeans {
+    /// Updates averaged at each end.
+    pub const KEPT: usize = 10;
+
+    pub fn push(&mut self, loss: f64) {
+        if self.first.len() < Self::KEPT {
+            self.first.push(loss);
+        }
+        if self.last.len() == Self::KEPT {
+            self.last.pop_front();
+        }
+        self.last.push_back(loss);
+    }
+
+    /// Mean of the first updates' losses (`None` before any update).
+    pub fn first(&self) -> Option<f64> {
+        mean(self.first.iter().copied(), self.first.len())
+    }
+
+    /// Mean of the last updates' losses, summed in update order.
+    pub fn last(&self) -> Option<f64> {
+        mean(self.last.iter().copied(), self.last.len())
+    }
+}
+
+fn mean(values: impl Iterator<Item = f64>, n: usize) -> Option<f64> {
+    (n > 0).then(|| values.sum::<f64>() / n as f64)
+}
+
 /// Keeps freed memory in the process instead of handing it back to the
 /// kernel after every tensor. glibc serves allocations above 128 kB with a
 /// fresh `mmap` and unmaps them on free, so each of the thousands of
@@ -465,7 +512,7 @@ pub fn train(options: &TrainOptions, on: &mut dyn FnMut(Event)) -> Result<Outcom
         .create(true)
         .open(&log_path)
         .map_err(io(&log_path))?;
-    let mut losses = Vec::new();
+    let mut losses = LossMeans::default();
     let first_step = run.meta.step;
     let probe = make_probe(&run, &options.shards)?;
     while run.meta.step < end {
@@ -528,7 +575,6 @@ pub fn train(options: &TrainOptions, on: &mut dyn FnMut(Event)) -> Result<Outcom
             on(Event::Checkpoint { step });
         }
     }
-    let mean = |xs: &[f64]| (!xs.is_empty()).then(|| xs.iter().sum::<f64>() / xs.len() as f64);
     let seconds = began.elapsed().as_secs_f64();
     let done = run.meta.step - first_step;
     Ok(Outcome {
@@ -536,10 +582,32 @@ pub fn train(options: &TrainOptions, on: &mut dyn FnMut(Event)) -> Result<Outcom
         steps,
         windows: run.reader.windows(),
         parameters: run.params.count(),
-        first_loss: mean(&losses[..losses.len().min(10)]),
-        last_loss: mean(&losses[losses.len().saturating_sub(10)..]),
+        first_loss: losses.first(),
+        last_loss: losses.last(),
         seconds,
         seconds_per_update: (done > 0).then(|| seconds / done as f64),
         checkpoint: options.out.join(checkpoint::FILE),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::LossMeans;
+
+    #[test]
+    fn loss_means_keep_the_first_and_last_ten_in_constant_memory() {
+        let mut losses = LossMeans::default();
+        assert_eq!((losses.first(), losses.last()), (None, None));
+        for step in 1..=1000 {
+            losses.push(f64::from(step));
+        }
+        // 1..=10 and 991..=1000, as slices of every loss would give.
+        assert_eq!(losses.first(), Some(5.5));
+        assert_eq!(losses.last(), Some(995.5));
+        assert_eq!((losses.first.len(), losses.last.len()), (10, 10));
+        let mut short = LossMeans::default();
+        short.push(1.0);
+        short.push(2.0);
+        assert_eq!((short.first(), short.last()), (Some(1.5), Some(1.5)));
+    }
 }
