@@ -260,9 +260,12 @@ struct Target {
     /// One mutation of an input.
     mutate: fn(&mut Vec<u8>, &mut Rng),
     seeds: Vec<Vec<u8>>,
-    /// Runs one case: `true` when the input was refused with an error.
-    run: Box<dyn Fn(&[u8], &Path) -> bool>,
+    run: Case,
 }
+
+/// Runs one case on the mutated bytes and a scratch file path: `true` when
+/// the input was refused with an error.
+type Case = Box<dyn Fn(&[u8], &Path) -> bool>;
 
 /// What a target's run found.
 #[derive(Default)]
@@ -294,7 +297,7 @@ fn main() -> ExitCode {
         let message = info.to_string();
         *PANIC_MESSAGE.lock().unwrap_or_else(|e| e.into_inner()) = Some(message);
     }));
-    std::thread::spawn(|| watchdog());
+    std::thread::spawn(watchdog);
 
     let scratch = tempfile::tempdir().expect("a temporary directory");
     let targets = targets(scratch.path());
@@ -595,10 +598,12 @@ fn targets(scratch: &Path) -> Vec<Target> {
                 let Ok(mut reader) = gestadapt_formats::npz::NpzReader::open(&path) else {
                     return true;
                 };
-                let names = reader.names().to_vec();
-                names
-                    .iter()
-                    .fold(false, |any, name| refused(reader.read(name)) || any)
+                // Every member is read, whether or not an earlier one failed.
+                let mut any = false;
+                for name in reader.names().to_vec() {
+                    any |= refused(reader.read(&name));
+                }
+                any
             }),
         },
         Target {

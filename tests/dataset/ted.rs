@@ -35,7 +35,7 @@ fn exporter_conversion_functions_pass_their_tests() {
 /// layout (left at +x, up +y, facing +z) drifting linearly, so linear
 /// interpolation between frames is exact.
 fn canonical(k: usize, t: f64) -> Vector3<f64> {
-    let side = if (k >= 2 && k % 2 == 0 && k < 8) || (8..23).contains(&k) {
+    let side = if (k >= 2 && k.is_multiple_of(2) && k < 8) || (8..23).contains(&k) {
         1.0
     } else {
         -1.0

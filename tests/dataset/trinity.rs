@@ -107,7 +107,7 @@ fn interpolated_15_hz_frames_equal_natively_sampled_ones() {
     let value = |t: f64, c: usize| {
         if c < 6 {
             [0.0, 95.0, 0.0, 0.0, 0.0, 0.0][c]
-        } else if (c - 6) % 3 == 0 {
+        } else if (c - 6).is_multiple_of(3) {
             rate(c) * t
         } else {
             0.0

@@ -82,8 +82,9 @@ impl Inspection {
 pub enum InspectError {
     #[error(transparent)]
     Spec(#[from] SpecError),
+    /// Boxed: a load error is large, and inspecting is not a hot path.
     #[error(transparent)]
-    Load(#[from] LoadError),
+    Load(Box<LoadError>),
     #[error("{}: no built-in corpus fits this file; pass --corpus ({known}){}", path.display(),
         refusals.iter().map(|r| format!("\n  {r}")).collect::<String>())]
     NoCorpus {
@@ -92,6 +93,12 @@ pub enum InspectError {
         /// Why each built-in corpus of the file's extension refused it.
         refusals: Vec<String>,
     },
+}
+
+impl From<LoadError> for InspectError {
+    fn from(e: LoadError) -> Self {
+        InspectError::Load(Box::new(e))
+    }
 }
 
 /// Inspects a recording. With no `spec`, the corpus is guessed among the

@@ -227,31 +227,48 @@ impl Limits {
 }
 
 /// A value outside its cap: what it is, the value, the cap's name and value.
+/// (Boxed, so that the error enums that carry it stay small.)
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error("{0}")]
+pub struct LimitError(Box<Refusal>);
+
+/// What a [`LimitError`] says.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 #[error("{what} is {} {unit}, {relation}", Shown(*.value))]
-pub struct LimitError {
-    pub what: String,
-    pub value: f64,
-    pub unit: &'static str,
+struct Refusal {
+    what: String,
+    value: f64,
+    unit: &'static str,
     /// The cap broken (`max_fps`, …), or `None` for a value that is not
     /// a positive number at all.
-    pub limit: Option<&'static str>,
+    limit: Option<&'static str>,
     relation: String,
 }
 
 impl LimitError {
+    /// The cap broken (`max_fps`, …), or `None` for a value that is not a
+    /// positive number at all.
+    pub fn limit(&self) -> Option<&'static str> {
+        self.0.limit
+    }
+
+    /// The value refused.
+    pub fn value(&self) -> f64 {
+        self.0.value
+    }
+
     fn not_positive(what: &str, value: f64, unit: &'static str) -> Self {
-        LimitError {
+        LimitError(Box::new(Refusal {
             what: what.to_string(),
             value,
             unit,
             limit: None,
             relation: "not a positive finite number".to_string(),
-        }
+        }))
     }
 
     fn above(what: &str, value: f64, name: &'static str, cap: f64, unit: &'static str) -> Self {
-        LimitError {
+        LimitError(Box::new(Refusal {
             what: what.to_string(),
             value,
             unit,
@@ -260,11 +277,11 @@ impl LimitError {
                 "above the limit {name} = {} (raise it with --limit {name}=VALUE)",
                 Shown(cap)
             ),
-        }
+        }))
     }
 
     fn below(what: &str, value: f64, name: &'static str, cap: f64, unit: &'static str) -> Self {
-        LimitError {
+        LimitError(Box::new(Refusal {
             what: what.to_string(),
             value,
             unit,
@@ -273,7 +290,7 @@ impl LimitError {
                 "below the limit {name} = {} (lower it with --limit {name}=VALUE)",
                 Shown(cap)
             ),
-        }
+        }))
     }
 }
 

@@ -621,7 +621,7 @@ pub fn write_wav(
     if rate_hz == 0 {
         return Err(refuse("a sample rate of 0 Hz".into()));
     }
-    if interleaved.len() % channels as usize != 0 {
+    if !interleaved.len().is_multiple_of(channels as usize) {
         return Err(refuse(format!(
             "{} samples are not a whole number of {channels}-channel frames",
             interleaved.len()

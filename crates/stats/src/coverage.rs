@@ -107,7 +107,7 @@ pub fn count(axes: &[Axis], dims: &[usize], boxes: impl IntoIterator<Item = [f64
     for (k, &n) in shape.iter().enumerate() {
         let stride = strides[k];
         for i in 0..diff.len() {
-            if (i / stride) % n != 0 {
+            if !(i / stride).is_multiple_of(n) {
                 diff[i] += diff[i - stride];
             }
         }

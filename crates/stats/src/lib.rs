@@ -326,7 +326,7 @@ fn pca_rows(
         }
         let c = windows.corpus[i] as usize;
         let step = per_corpus[c].div_ceil(config.pca_windows_per_corpus.max(1));
-        if seen[c] % step.max(1) == 0 {
+        if seen[c].is_multiple_of(step.max(1)) {
             rows[shard].push((i - offsets[shard]) as u64);
         }
         seen[c] += 1;

@@ -165,7 +165,7 @@ impl Reader {
     }
 
     /// Only `n` of the windows the filter keeps, spread evenly over them in
-    /// file order (window ⌊i·total/n⌋ for i < n, the ones `eval --limit n`
+    /// file order (window ⌊i·total/n⌋ for i < n, the ones `eval --windows n`
     /// picks from the same split): a run that overfits a handful of windows
     /// checks the pipeline end to end.
     pub fn spread_windows(mut self, n: u64) -> Reader {
@@ -280,7 +280,7 @@ impl Reader {
                 .rows
                 .iter()
                 .enumerate()
-                .filter(|(i, _)| (seen + i) % stride == 0)
+                .filter(|(i, _)| (seen + i).is_multiple_of(stride))
                 .map(|(_, &r)| r)
                 .collect();
             seen += unit.rows.len();

@@ -939,7 +939,7 @@ fn bad_call(func: &Global, expected: &'static str) -> E {
 
 /// Pairs up the flat key, value, key, value... of SETITEMS and DICT.
 fn pairs(items: Vec<Id>) -> Result<Vec<(Id, Id)>, E> {
-    if items.len() % 2 != 0 {
+    if !items.len().is_multiple_of(2) {
         return Err(E::OddItems(items.len()));
     }
     let mut it = items.into_iter();
