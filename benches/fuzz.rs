@@ -28,6 +28,7 @@ use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
+use gestadapt_dataset::rng::SplitMix64;
 use gestadapt_dataset::spec::CorpusSpec;
 
 /// Bytes any one case may hold at once beyond what was live before it.
@@ -110,16 +111,12 @@ fn over_budget(bytes: usize) {
     }
 }
 
-/// splitmix64: small, seeded, the same everywhere.
-struct Rng(u64);
+/// The project's seeded generator, with a draw below `n`.
+struct Rng(SplitMix64);
 
 impl Rng {
     fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        z ^ (z >> 31)
+        self.0.next_u64()
     }
 
     fn below(&mut self, n: usize) -> usize {
@@ -370,7 +367,7 @@ fn watchdog() {
 }
 
 fn fuzz(target: &Target, cases: u64, seed: u64, scratch: &Path) -> Findings {
-    let mut rng = Rng(seed);
+    let mut rng = Rng(SplitMix64::new(seed));
     let mut findings = Findings::default();
     let started = Instant::now();
     for case in 0..cases {

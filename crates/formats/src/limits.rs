@@ -252,11 +252,6 @@ impl LimitError {
         self.0.limit
     }
 
-    /// The value refused.
-    pub fn value(&self) -> f64 {
-        self.0.value
-    }
-
     fn not_positive(what: &str, value: f64, unit: &'static str) -> Self {
         LimitError(Box::new(Refusal {
             what: what.to_string(),
@@ -268,26 +263,28 @@ impl LimitError {
     }
 
     fn above(what: &str, value: f64, name: &'static str, cap: f64, unit: &'static str) -> Self {
-        LimitError(Box::new(Refusal {
-            what: what.to_string(),
-            value,
-            unit,
-            limit: Some(name),
-            relation: format!(
-                "above the limit {name} = {} (raise it with --limit {name}=VALUE)",
-                Shown(cap)
-            ),
-        }))
+        Self::outside(what, value, (name, cap, unit), "above", "raise")
     }
 
     fn below(what: &str, value: f64, name: &'static str, cap: f64, unit: &'static str) -> Self {
+        Self::outside(what, value, (name, cap, unit), "below", "lower")
+    }
+
+    /// `value` on the wrong `side` of the cap (its name, value and unit).
+    fn outside(
+        what: &str,
+        value: f64,
+        (name, cap, unit): (&'static str, f64, &'static str),
+        side: &str,
+        verb: &str,
+    ) -> Self {
         LimitError(Box::new(Refusal {
             what: what.to_string(),
             value,
             unit,
             limit: Some(name),
             relation: format!(
-                "below the limit {name} = {} (lower it with --limit {name}=VALUE)",
+                "{side} the limit {name} = {} ({verb} it with --limit {name}=VALUE)",
                 Shown(cap)
             ),
         }))
@@ -377,6 +374,7 @@ mod tests {
     #[test]
     fn messages_name_the_value_the_cap_and_the_override() {
         let e = Limits::default().check_fps("take.bvh: the header's frame rate", 0.001);
+        assert_eq!(e.as_ref().unwrap_err().limit(), Some("min_fps"));
         assert_eq!(
             e.unwrap_err().to_string(),
             "take.bvh: the header's frame rate is 0.001 fps, below the limit min_fps = 1 \
