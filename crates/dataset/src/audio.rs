@@ -76,6 +76,11 @@ pub fn read_embedded(path: &Path, samples: &str, rate: &str) -> Result<Audio, Au
             )))
         }
     };
+    // As for a WAV: a rate outside the limits would resample to gigabytes.
+    let limits = gestadapt_formats::limits::limits();
+    limits
+        .check_sample_rate(&format!("`{rate}`"), rate_hz)
+        .map_err(|e| embedded(e.to_string()))?;
     let array = npz.read(samples).map_err(|e| embedded(e.to_string()))?;
     if array.shape.len() != 1 {
         return Err(embedded(format!(
@@ -92,6 +97,12 @@ pub fn read_embedded(path: &Path, samples: &str, rate: &str) -> Result<Audio, Au
     if values.iter().any(|v| !v.is_finite()) {
         return Err(embedded(format!("`{samples}` has non-finite samples")));
     }
+    limits
+        .check_duration(
+            &format!("`{samples}`"),
+            values.len() as f64 / f64::from(rate_hz),
+        )
+        .map_err(|e| embedded(e.to_string()))?;
     Ok(Audio {
         rate_hz,
         samples: values.into_iter().map(|v| v as f32).collect(),
@@ -449,6 +460,30 @@ mod tests {
         assert!(
             err.starts_with(&npz.display().to_string()) && err.contains("audio"),
             "{err}"
+        );
+
+        // A rate of 1 Hz (which would resample to 16,000 times the samples)
+        // is refused as a WAV's is.
+        let slow = Array {
+            shape: vec![],
+            data: ArrayData::I32(vec![1]),
+        };
+        write_npz(
+            &npz,
+            &[("audio_raw", &samples), ("audio_rate", &slow)],
+            Compression::Stored,
+        )
+        .unwrap();
+        let err = read_embedded(&npz, "audio_raw", "audio_rate")
+            .unwrap_err()
+            .to_string();
+        assert_eq!(
+            err,
+            format!(
+                "{}: audio arrays: `audio_rate` is 1 Hz, below the limit min_sample_rate = 4000 \
+                 (lower it with --limit min_sample_rate=VALUE)",
+                npz.display()
+            )
         );
     }
 
