@@ -9,6 +9,7 @@ mod demo;
 mod estimate;
 mod eval;
 mod inspect;
+mod live;
 mod lock;
 mod render;
 mod retarget;
@@ -109,6 +110,10 @@ enum Command {
     /// Generate gestures for a whole audio track inside a wrist box from a
     /// trained checkpoint (guided DDPM, or the fast DDIM sampler).
     Sample(sample::SampleArgs),
+    /// Gesture to speech as it arrives: each window generated as soon as
+    /// its speech is known, retargeted tick by tick onto a robot, streamed
+    /// as timestamped joint commands (stdout, a file, UDP subscribers).
+    Live(live::LiveArgs),
     /// Train the FGD feature extractor (a gesture autoencoder over 34-frame
     /// windows) on a build's train shards.
     TrainFgd(train_fgd::TrainFgdArgs),
@@ -292,6 +297,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Retarget(args) => retarget::run(args),
         Command::Train(args) => train::run(args),
         Command::Sample(args) => sample::run(args),
+        Command::Live(args) => live::run(args),
         Command::TrainFgd(args) => train_fgd::run(args),
         Command::Eval(args) => eval::run(args),
         Command::Render(args) => render::run(args),

@@ -24,8 +24,8 @@ pub struct RetargetArgs {
     #[arg(long, value_name = "PATH")]
     urdf: Option<PathBuf>,
     /// The motion file to retarget (`gestadapt convert` or `sample` output).
-    #[arg(long, value_name = "FILE")]
-    motion: PathBuf,
+    #[arg(long, value_name = "FILE", required_unless_present = "print_config")]
+    motion: Option<PathBuf>,
     /// Wrist box lx,ux,ly,uy,lz,uz, normalised (units of 0.69 m,
     /// torso-centred, x left, y up, z forward); default: the motion
     /// file's box, if it has one.
@@ -48,22 +48,7 @@ pub struct RetargetArgs {
 }
 
 pub fn run(args: RetargetArgs) -> anyhow::Result<()> {
-    let (raw, profile_path) = RawProfile::find(&args.robot).map_err(usage)?;
-    let (urdf, text) = match (&args.urdf, raw.name.as_str()) {
-        (Some(path), _) => (path.clone(), None),
-        (None, "demo") => (
-            PathBuf::from("robots/demo/demo_humanoid.urdf"),
-            Some(DEMO_URDF),
-        ),
-        (None, name) => {
-            return Err(UsageError(format!(
-                "--urdf is required for robot `{name}` (usually {})",
-                raw.urdf_hint.as_deref().unwrap_or("the robot's URDF")
-            ))
-            .into())
-        }
-    };
-    let profile = raw.resolve(&profile_path, &urdf, text).map_err(usage)?;
+    let profile = resolve_profile(&args.robot, args.urdf.as_deref())?;
     if args.print_config {
         return print_json(&profile_json(&profile));
     }
@@ -83,12 +68,13 @@ pub fn run(args: RetargetArgs) -> anyhow::Result<()> {
         workspace::WorkspaceBox::checked(b, &profile)
             .map_err(|e| usage(format!("--workspace: {e}")))?;
     }
-    let motion = MotionFile::read(&args.motion)?;
+    let motion_path = args.motion.as_deref().expect("clap requires --motion");
+    let motion = MotionFile::read(motion_path)?;
     let options = Options {
         rate_hz: args.rate,
         workspace,
     };
-    let result = match retarget(&profile, &motion, &args.motion, &options) {
+    let result = match retarget(&profile, &motion, motion_path, &options) {
         Err(gestadapt_robots::RetargetError::Workspace(e)) => return Err(usage(e)),
         other => other?,
     };
@@ -110,6 +96,30 @@ pub fn run(args: RetargetArgs) -> anyhow::Result<()> {
         print_summary(&result.summary, out);
     }
     Ok(())
+}
+
+/// The profile `--robot NAME` names (a built-in name or a profile file),
+/// resolved against `--urdf` (optional for `demo`, whose model is built in).
+pub fn resolve_profile(
+    robot: &str,
+    urdf: Option<&Path>,
+) -> anyhow::Result<gestadapt_robots::profile::Profile> {
+    let (raw, profile_path) = RawProfile::find(robot).map_err(usage)?;
+    let (urdf, text) = match (urdf, raw.name.as_str()) {
+        (Some(path), _) => (path.to_path_buf(), None),
+        (None, "demo") => (
+            PathBuf::from("robots/demo/demo_humanoid.urdf"),
+            Some(DEMO_URDF),
+        ),
+        (None, name) => {
+            return Err(UsageError(format!(
+                "--urdf is required for robot `{name}` (usually {})",
+                raw.urdf_hint.as_deref().unwrap_or("the robot's URDF")
+            ))
+            .into())
+        }
+    };
+    Ok(raw.resolve(&profile_path, &urdf, text).map_err(usage)?)
 }
 
 fn usage(err: impl std::fmt::Display) -> anyhow::Error {

@@ -1,5 +1,6 @@
 //! Learning: train, sample and evaluate.
 
 pub mod eval;
+pub mod live;
 pub mod sample;
 pub mod train;

@@ -16,7 +16,7 @@ use nalgebra::{Matrix3, Vector3};
 use crate::common::{gestadapt, json, python_has, root, shared, BEAT_SAMPLE, ZEGGS_SAMPLE};
 
 /// The real robots: profile name and URDF under `../shared`.
-const ROBOTS: [(&str, &str); 3] = [
+pub const ROBOTS: [(&str, &str); 3] = [
     ("g1", "robots/unitree_g1/g1_29dof_rev_1_0.urdf"),
     ("gr3", "robots/fourier_gr3/gr3v2_1_1_dummy_hand.urdf"),
     ("reachy2", "robots/reachy2/reachy2.urdf"),

@@ -58,6 +58,33 @@ pub struct Run {
     pub ticks: Vec<TickReport>,
 }
 
+/// Where a followed trajectory stands: the joint values, the last tick's
+/// step (for the smoothness term) and the ticks taken.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Follow {
+    pub q: Vec<f64>,
+    previous: Vec<f64>,
+    ticks: usize,
+}
+
+impl Follow {
+    /// At the neutral pose, before the first tick.
+    pub fn new(profile: &Profile) -> Follow {
+        Follow {
+            q: profile.neutral.clone(),
+            previous: vec![0.0; profile.neutral.len()],
+            ticks: 0,
+        }
+    }
+
+    /// A tick on which the robot holds still (its target was late): the
+    /// next tick starts from rest, within the velocity limits.
+    pub fn hold(&mut self) {
+        self.previous.fill(0.0);
+        self.ticks = self.ticks.max(1);
+    }
+}
+
 /// Per-tick QP assembly and solve, with buffers reused across ticks.
 pub struct Retargeter<'p> {
     profile: &'p Profile,
@@ -98,35 +125,52 @@ impl<'p> Retargeter<'p> {
         period_s: f64,
         workspace: Option<&WorkspaceBox>,
     ) -> Result<Run, (usize, QpError)> {
-        let profile = self.profile;
-        let n = profile.kinematics.variables().len();
-        let settings = &profile.settings;
-        let mut q = profile.neutral.clone();
-        let mut previous = vec![0.0; n];
+        let n = self.profile.kinematics.variables().len();
+        let mut state = Follow::new(self.profile);
         let mut run = Run {
             variables: n,
             q: Vec::with_capacity(targets.len() * n),
             ticks: Vec::with_capacity(targets.len()),
         };
         for (tick, target) in targets.iter().enumerate() {
-            let first = tick == 0;
-            let step = Step {
-                iterations: if first {
-                    settings.initial_iterations
-                } else {
-                    settings.iterations
-                },
-                budget_s: if first { f64::INFINITY } else { period_s },
-                smooth: !first,
-            };
-            let mut report = self
-                .tick(&mut q, &mut previous, target, &step, workspace)
+            let report = self
+                .follow(&mut state, target, period_s, workspace)
                 .map_err(|e| (tick, e))?;
-            self.measure(&q, target, &mut report);
-            run.q.extend_from_slice(&q);
+            run.q.extend_from_slice(&state.q);
             run.ticks.push(report);
         }
         Ok(run)
+    }
+
+    /// One control tick of a trajectory followed tick by tick: moves
+    /// `state` towards `target`. The first tick of a state reaches its
+    /// target from the neutral pose without a velocity budget (as [`run`]
+    /// does); every later one stays within the velocity limits over
+    /// `period_s`.
+    ///
+    /// [`run`]: Retargeter::run
+    pub fn follow(
+        &mut self,
+        state: &mut Follow,
+        target: &FrameTarget,
+        period_s: f64,
+        workspace: Option<&WorkspaceBox>,
+    ) -> Result<TickReport, QpError> {
+        let settings = &self.profile.settings;
+        let first = state.ticks == 0;
+        let step = Step {
+            iterations: if first {
+                settings.initial_iterations
+            } else {
+                settings.iterations
+            },
+            budget_s: if first { f64::INFINITY } else { period_s },
+            smooth: !first,
+        };
+        let mut report = self.tick(&mut state.q, &mut state.previous, target, &step, workspace)?;
+        self.measure(&state.q, target, &mut report);
+        state.ticks += 1;
+        Ok(report)
     }
 
     /// One control tick: up to `step.iterations` Gauss–Newton QPs sharing the

@@ -64,9 +64,38 @@ pub fn from_motion(motion: &MotionFile, path: &Path) -> Result<Vec<FrameTarget>,
             path: path.to_path_buf(),
         });
     }
-    let mut heading = Vector3::x();
-    let mut out = Vec::with_capacity(motion.features.len());
-    for (frame, features) in motion.features.iter().enumerate() {
+    let mut converter = Converter::default();
+    motion
+        .features
+        .iter()
+        .enumerate()
+        .map(|(frame, features)| converter.frame(features, frame, path))
+        .collect()
+}
+
+/// Turns frames into targets one at a time, in order: a frame whose
+/// shoulder line is vertical keeps the heading of the frame before.
+#[derive(Debug, Clone, Copy)]
+pub struct Converter {
+    heading: Vector3<f64>,
+}
+
+impl Default for Converter {
+    fn default() -> Converter {
+        Converter {
+            heading: Vector3::x(),
+        }
+    }
+}
+
+impl Converter {
+    /// The target of frame `frame` (`features`) of the motion at `path`.
+    pub fn frame(
+        &mut self,
+        features: &[f32; gestadapt_dataset::features::FEATURE_DIM],
+        frame: usize,
+        path: &Path,
+    ) -> Result<FrameTarget, TargetError> {
         if let Some((dimension, value)) = features.iter().enumerate().find(|(_, v)| !v.is_finite())
         {
             return Err(TargetError::NonFinite {
@@ -88,8 +117,9 @@ pub fn from_motion(motion: &MotionFile, path: &Path) -> Result<Vec<FrameTarget>,
         let lateral = at(3) - at(6);
         let flat = Vector3::new(lateral.x, 0.0, lateral.z);
         if flat.norm() > 1e-6 {
-            heading = flat.normalize();
+            self.heading = flat.normalize();
         }
+        let heading = self.heading;
         let forward = heading.cross(&Vector3::y());
         let to_robot = |v: Vector3<f64>| {
             // Canonical (x left, y up, z forward) after the heading → robot
@@ -125,28 +155,65 @@ pub fn from_motion(motion: &MotionFile, path: &Path) -> Result<Vec<FrameTarget>,
                 palm_normal,
             })
         };
-        out.push([arm(Side::Left)?, arm(Side::Right)?]);
+        Ok([arm(Side::Left)?, arm(Side::Right)?])
     }
-    Ok(out)
 }
 
 /// Targets at `rate_hz` from targets at `fps`: tick k at k / rate_hz
 /// seconds, up to the last frame's time.
 pub fn resample(frames: &[FrameTarget], fps: f64, rate_hz: f64) -> Vec<FrameTarget> {
-    if frames.len() < 2 || (rate_hz - fps).abs() < 1e-9 {
-        return frames.to_vec();
-    }
-    let duration = (frames.len() - 1) as f64 / fps;
-    let ticks = (duration * rate_hz + 1e-9).floor() as usize + 1;
-    (0..ticks)
-        .map(|k| {
-            let at = k as f64 / rate_hz * fps;
-            let i = (at.floor() as usize).min(frames.len() - 2);
-            let w = (at - i as f64).clamp(0.0, 1.0);
-            let (a, b) = (&frames[i], &frames[i + 1]);
-            [0, 1].map(|side| blend(&a[side], &b[side], w))
-        })
+    let at = Resampling { fps, rate_hz };
+    (0..at.ticks(frames.len()))
+        .map(|k| at.target(frames, k))
         .collect()
+}
+
+/// Where control ticks fall between motion frames.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Resampling {
+    pub fps: f64,
+    pub rate_hz: f64,
+}
+
+impl Resampling {
+    fn same_rate(&self) -> bool {
+        (self.rate_hz - self.fps).abs() < 1e-9
+    }
+
+    /// Ticks for a motion of `frames` frames: up to the last frame's time.
+    pub fn ticks(&self, frames: usize) -> usize {
+        if frames < 2 || self.same_rate() {
+            return frames;
+        }
+        let duration = (frames - 1) as f64 / self.fps;
+        (duration * self.rate_hz + 1e-9).floor() as usize + 1
+    }
+
+    /// The frames tick `k` blends: it needs every frame up to the returned
+    /// index (exclusive) to be known, of a motion of at least 2 frames.
+    pub fn frames_needed(&self, k: usize) -> usize {
+        if self.same_rate() {
+            return k + 1;
+        }
+        let at = k as f64 / self.rate_hz * self.fps;
+        at.floor() as usize + 2
+    }
+
+    /// The target of tick `k` (`k < self.ticks(frames.len())`). `frames`
+    /// may be a prefix of the motion holding [`frames_needed`] frames, or
+    /// the whole motion.
+    ///
+    /// [`frames_needed`]: Resampling::frames_needed
+    pub fn target(&self, frames: &[FrameTarget], k: usize) -> FrameTarget {
+        if frames.len() < 2 || self.same_rate() {
+            return frames[k];
+        }
+        let at = k as f64 / self.rate_hz * self.fps;
+        let i = (at.floor() as usize).min(frames.len() - 2);
+        let w = (at - i as f64).clamp(0.0, 1.0);
+        let (a, b) = (&frames[i], &frames[i + 1]);
+        [0, 1].map(|side| blend(&a[side], &b[side], w))
+    }
 }
 
 fn blend(a: &ArmTarget, b: &ArmTarget, w: f64) -> ArmTarget {

@@ -51,7 +51,8 @@ pub enum Workspaces {
 }
 
 impl Workspaces {
-    fn get(&self, window: usize) -> [f64; 6] {
+    /// The box of window `window`.
+    pub fn get(&self, window: usize) -> [f64; 6] {
         match self {
             Workspaces::All(b) => b.bounds(),
             Workspaces::PerWindow(boxes) => boxes[window].bounds(),
@@ -243,20 +244,88 @@ pub fn generate_with(
             });
         }
     }
-    let history: Vec<Frame> = match (request.history, rest) {
-        (Some(given), _) if given.len() < HISTORY => {
-            return Err(SampleError::ShortHistory(given.len()))
-        }
-        (Some(given), _) => given[given.len() - HISTORY..].to_vec(),
-        (None, Some(rest)) => vec![rest; HISTORY],
-        (None, None) => panic!("generate_with needs a history or a rest pose"),
-    };
-    let root = Rng::new(request.seed);
-    let mut out: Vec<Frame> = history.clone();
-    let mut reports = Vec::with_capacity(windows);
+    let mut track = Continuation::new(representation, request.history, rest, request.seed)?;
     for w in 0..windows {
+        let keep = TARGET.min(frames - w * TARGET);
+        let audio = gestadapt_dataset::shard::audio_slice(
+            request.audio_16k,
+            Continuation::audio_first_frame(w),
+        );
+        track.next(audio, request.workspaces.get(w), keep, &mut window)?;
+    }
+    Ok(track.finish())
+}
+
+/// A track generated window after window, each from the audio known so far
+/// (live generation; [`generate_with`] runs it over a whole track).
+#[derive(Clone, Debug)]
+pub struct Continuation {
+    representation: Representation,
+    root: Rng,
+    /// The 4 history frames, then every frame generated.
+    out: Vec<Frame>,
+    windows: Vec<WindowReport>,
+}
+
+impl Continuation {
+    /// Before the first window: from the last 4 frames of `history`, or 4
+    /// frames of `rest` without one.
+    pub fn new(
+        representation: Representation,
+        history: Option<&[Frame]>,
+        rest: Option<Frame>,
+        seed: u64,
+    ) -> Result<Continuation, SampleError> {
+        let history: Vec<Frame> = match (history, rest) {
+            (Some(given), _) if given.len() < HISTORY => {
+                return Err(SampleError::ShortHistory(given.len()))
+            }
+            (Some(given), _) => given[given.len() - HISTORY..].to_vec(),
+            (None, Some(rest)) => vec![rest; HISTORY],
+            (None, None) => panic!("a continuation needs a history or a rest pose"),
+        };
+        Ok(Continuation {
+            representation,
+            root: Rng::new(seed),
+            out: history,
+            windows: Vec::new(),
+        })
+    }
+
+    /// The windows generated so far.
+    pub fn windows(&self) -> usize {
+        self.windows.len()
+    }
+
+    /// The frame window `w`'s audio starts at: 4 frames before its first.
+    pub fn audio_first_frame(w: usize) -> i64 {
+        (w * TARGET) as i64 - HISTORY as i64
+    }
+
+    /// Samples of 16 kHz audio that window `w` hears: its audio ends there.
+    pub fn audio_needed(w: usize) -> usize {
+        let first = gestadapt_dataset::shard::audio_start(Continuation::audio_first_frame(w));
+        usize::try_from(first + gestadapt_dataset::shard::AUDIO_SAMPLES as i64).unwrap_or(0)
+    }
+
+    /// Generates the next window from `audio` (its 36,266 samples,
+    /// [`gestadapt_dataset::shard::audio_slice`] of the track at
+    /// [`audio_first_frame`]) inside `workspace`, and keeps its first
+    /// `keep` frames (30 but for a track's last window). Returns the frames
+    /// kept, in the recording frame.
+    ///
+    /// [`audio_first_frame`]: Continuation::audio_first_frame
+    pub fn next(
+        &mut self,
+        audio: Vec<i16>,
+        workspace: [f64; 6],
+        keep: usize,
+        window: &mut impl FnMut(Request) -> candle_core::Result<Result<Generated, Divergence>>,
+    ) -> Result<&[Frame], SampleError> {
+        let representation = self.representation;
+        let w = self.windows.len();
         let first_frame = w * TARGET;
-        let last = &out[out.len() - HISTORY..];
+        let last = &self.out[self.out.len() - HISTORY..];
         let yaw = gestadapt_dataset::unify::facing_yaw_rad(&features::decode(
             &last[HISTORY - 1].map(f64::from),
         ))
@@ -265,22 +334,17 @@ pub fn generate_with(
             .iter()
             .flat_map(|f| to_representation(&turned(f, -yaw), representation))
             .collect();
-        let workspace = request.workspaces.get(w);
         let generated = window(Request {
             history,
-            audio: gestadapt_dataset::shard::audio_slice(
-                request.audio_16k,
-                first_frame as i64 - HISTORY as i64,
-            ),
+            audio,
             workspace,
-            rng: root.fork(w as u64),
+            rng: self.root.fork(w as u64),
         })?
         .map_err(|divergence| SampleError::Diverged {
             window: w,
             first_frame,
             divergence,
         })?;
-        let keep = TARGET.min(frames - first_frame);
         let made: Vec<Frame> = generated
             .frames
             .chunks_exact(representation.dim())
@@ -294,21 +358,28 @@ pub fn generate_with(
                 })
             })
             .collect::<Result<_, _>>()?;
-        reports.push(WindowReport {
+        self.windows.push(WindowReport {
             index: w,
             first_frame,
-            frames: keep,
+            frames: made.len(),
             workspace,
             yaw_rad: yaw,
             violation_cm: metrics::violation_cm(&wrists_m(&made), &workspace),
         });
-        out.extend(made.iter().map(|f| turned(f, yaw)));
+        let from = self.out.len();
+        self.out.extend(made.iter().map(|f| turned(f, yaw)));
+        Ok(&self.out[from..])
     }
-    Ok(LongForm {
-        history,
-        features: out.split_off(HISTORY),
-        windows: reports,
-    })
+
+    /// The track: its history, frames and window reports.
+    pub fn finish(mut self) -> LongForm {
+        let features = self.out.split_off(HISTORY);
+        LongForm {
+            history: self.out,
+            features,
+            windows: self.windows,
+        }
+    }
 }
 
 impl LongForm {
