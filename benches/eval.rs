@@ -60,6 +60,7 @@ fn main() {
         },
         boxes: Boxes::Reference,
         audio: Audio::Own,
+        lookahead_s: None,
         limit: None,
         seed: 0,
         batch: 64,

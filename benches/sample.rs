@@ -15,16 +15,11 @@ use std::path::PathBuf;
 use std::process::Command;
 use std::time::Instant;
 
-use candle_core::{DType, Device};
+use candle_core::Device;
 use gestadapt_dataset::rng::Rng;
 use gestadapt_dataset::shard::{AUDIO_SAMPLES, HISTORY};
 use gestadapt_learning::model::config::Config;
-use gestadapt_learning::model::data::Normaliser;
-use gestadapt_learning::model::diffusion::Schedule;
-use gestadapt_learning::model::network::Denoiser;
-use gestadapt_learning::model::params::Params;
-use gestadapt_learning::sample::guidance::WristDecoder;
-use gestadapt_learning::sample::sampler::{Method, Process, Request, Sampler, Settings};
+use gestadapt_learning::sample::sampler::{Method, Request, Sampler, Settings};
 
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
@@ -32,19 +27,7 @@ fn median(mut v: Vec<f64>) -> f64 {
 }
 
 fn sampler(config: &Config) -> Sampler {
-    let mut params = Params::fresh_frozen(Rng::new(0), DType::F32, &Device::Cpu);
-    let model = Denoiser::new(&mut params, &config.model).unwrap();
-    let dim = config.model.representation.dim();
-    let process = Process {
-        schedule: Schedule::new(&config.diffusion),
-        // Unit directions are ~0.5 in every dimension.
-        normaliser: Normaliser {
-            mean: vec![0.0; dim],
-            std: vec![0.5; dim],
-        },
-        decoder: WristDecoder::new(config.model.representation),
-    };
-    Sampler::from_parts(model, process, &Device::Cpu)
+    Sampler::untrained(config, 0, &Device::Cpu).unwrap()
 }
 
 /// Median seconds to sample one window with `settings`, and the denoiser

@@ -357,6 +357,7 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
             },
             boxes: gestadapt_learning::eval::Boxes::Reference,
             audio: gestadapt_learning::eval::Audio::Own,
+            lookahead_s: None,
             limit: None,
             seed: 0,
             batch: 64,

@@ -69,6 +69,10 @@ pub struct EvalArgs {
     /// Which audio each window is generated from.
     #[arg(long, value_enum, default_value_t = AudioArg::Own)]
     pub audio: AudioArg,
+    /// Listening: each window hears its history's audio and only the first
+    /// S seconds of its own speech, silence after (as `live --lookahead S`).
+    #[arg(long, value_name = "S")]
+    pub lookahead: Option<f64>,
     /// Evaluate only N windows, spread evenly over the split. (Named
     /// `--windows`, as `train --windows`: `--limit` is the global flag that
     /// sets the input caps, and clap cannot give one name to both.)
@@ -127,6 +131,11 @@ pub fn options(args: &EvalArgs) -> anyhow::Result<EvalOptions> {
         .config
         .diffusion
         .steps;
+    if let Some(s) = args.lookahead {
+        if !s.is_finite() || s < 0.0 {
+            return Err(usage(format!("--lookahead {s}: needs seconds ≥ 0")));
+        }
+    }
     let settings = sampler_settings(
         args.sampler,
         args.steps,
@@ -159,6 +168,7 @@ pub fn options(args: &EvalArgs) -> anyhow::Result<EvalOptions> {
             AudioArg::Own => Audio::Own,
             AudioArg::Swap => Audio::Swap,
         },
+        lookahead_s: args.lookahead,
         limit: args.limit,
         seed: args.seed,
         batch: args.batch,

@@ -76,7 +76,7 @@ pub struct LiveArgs {
     /// Listening: each window knows only the first S seconds of its own
     /// speech (silence after), so it can start S + its generation time
     /// after the speech instead of 2 s + that. Default: all of it.
-    #[arg(long, value_name = "S")]
+    #[arg(long, value_name = "S", allow_negative_numbers = true)]
     lookahead: Option<f64>,
     /// Play the WAV at real time (as a microphone or a TTS engine would
     /// deliver it) and emit each command at its playback time. Without it a
@@ -110,7 +110,10 @@ pub fn run(args: LiveArgs) -> anyhow::Result<()> {
         }
     }
     if !args.blend.is_finite() || !(0.0..=60.0).contains(&args.blend) {
-        return Err(usage(format!("--blend {}: needs 0 to 60 seconds", args.blend)));
+        return Err(usage(format!(
+            "--blend {}: needs 0 to 60 seconds",
+            args.blend
+        )));
     }
     if args.realtime && args.stdin {
         return Err(usage(
@@ -119,9 +122,9 @@ pub fn run(args: LiveArgs) -> anyhow::Result<()> {
     }
     let workspaces = match (&args.workspace, &args.workspaces) {
         (Some(text), _) => Workspaces::All(text.parse::<NormalisedBox>().map_err(usage)?),
-        (None, Some(path)) => Workspaces::PerWindow(
-            gestadapt_dataset::workspace::read_boxes(path).map_err(usage)?,
-        ),
+        (None, Some(path)) => {
+            Workspaces::PerWindow(gestadapt_dataset::workspace::read_boxes(path).map_err(usage)?)
+        }
         (None, None) => unreachable!("clap requires --workspace or --workspaces"),
     };
     let profile = super::retarget::resolve_profile(&args.robot, args.urdf.as_deref())?;
@@ -134,9 +137,9 @@ pub fn run(args: LiveArgs) -> anyhow::Result<()> {
             .map_err(|e| usage(format!("--workspace: {e}")))?;
     }
     let mut publisher = match args.publish {
-        Some(address) => Some(
-            Publisher::bind(address).map_err(|e| usage(format!("--publish {address}: {e}")))?,
-        ),
+        Some(address) => {
+            Some(Publisher::bind(address).map_err(|e| usage(format!("--publish {address}: {e}")))?)
+        }
         None => None,
     };
     let loaded = checkpoint::load(&args.checkpoint)?;
@@ -182,7 +185,12 @@ pub fn run(args: LiveArgs) -> anyhow::Result<()> {
             }
         }
         (None, _) => {
-            speech::feed_pcm16(speech.clone(), std::io::stdin(), "stdin".into(), max_samples);
+            speech::feed_pcm16(
+                speech.clone(),
+                std::io::stdin(),
+                "stdin".into(),
+                max_samples,
+            );
             Clock::Wall
         }
     };

@@ -119,7 +119,7 @@ pub fn resolve_profile(
             .into())
         }
     };
-    Ok(raw.resolve(&profile_path, &urdf, text).map_err(usage)?)
+    raw.resolve(&profile_path, &urdf, text).map_err(usage)
 }
 
 fn usage(err: impl std::fmt::Display) -> anyhow::Error {

@@ -180,7 +180,10 @@ fn check_stream(messages: &[Value], limits: &[(f64, f64, f64)]) -> (Vec<Vec<f64>
         last = Some(q);
     }
     assert_eq!(phase_order, ["blend_in", "gesture", "blend_out"]);
-    assert_eq!(ticks.iter().filter(|t| t["phase"] == "blend_in").count(), blend_in);
+    assert_eq!(
+        ticks.iter().filter(|t| t["phase"] == "blend_in").count(),
+        blend_in
+    );
     let summary = end["summary"].clone();
     assert_eq!(summary["ticks"], ticks.len());
     assert_eq!(summary["range_violations"], 0);
@@ -192,7 +195,11 @@ fn check_stream(messages: &[Value], limits: &[(f64, f64, f64)]) -> (Vec<Vec<f64>
 fn assert_same_as_offline(gesture: &[Vec<f64>], offline: &[Vec<f64>]) {
     assert_eq!(gesture.len(), offline.len());
     for (k, (live, row)) in gesture.iter().zip(offline).enumerate() {
-        assert!((row[0] - k as f64 / RATE).abs() < 1e-12, "row {k} at {} s", row[0]);
+        assert!(
+            (row[0] - k as f64 / RATE).abs() < 1e-12,
+            "row {k} at {} s",
+            row[0]
+        );
         assert_eq!(live[..], row[1..], "tick {k}");
     }
 }
@@ -216,9 +223,24 @@ fn live_from_stdin_reaches_a_udp_subscriber_as_sample_and_retarget_would() {
         .set_read_timeout(Some(Duration::from_millis(5)))
         .unwrap();
     let mut child = Command::new(env!("CARGO_BIN_EXE_gestadapt"))
-        .args(["live", "--checkpoint", s(model()), "--robot", "demo", "--stdin", BOX])
+        .args([
+            "live",
+            "--checkpoint",
+            s(model()),
+            "--robot",
+            "demo",
+            "--stdin",
+            BOX,
+        ])
         .args(SAMPLING)
-        .args(["--rate", &RATE.to_string(), "--publish", &publisher, "--out", "-"])
+        .args([
+            "--rate",
+            &RATE.to_string(),
+            "--publish",
+            &publisher,
+            "--out",
+            "-",
+        ])
         // Two seconds of slack per window: a busy test machine must not
         // make a deadline miss (which would rightly change the commands).
         .args(["--blend", "2"])
@@ -252,7 +274,10 @@ fn live_from_stdin_reaches_a_udp_subscriber_as_sample_and_retarget_would() {
     let mut buffer = vec![0u8; 65_536];
     let subscribed = Instant::now();
     while datagrams.is_empty() {
-        assert!(subscribed.elapsed() < Duration::from_secs(60), "no answer from {publisher}");
+        assert!(
+            subscribed.elapsed() < Duration::from_secs(60),
+            "no answer from {publisher}"
+        );
         subscriber.send_to(b"subscribe", &publisher).unwrap();
         if let Ok((n, _)) = subscriber.recv_from(&mut buffer) {
             datagrams.push(serde_json::from_slice(&buffer[..n]).unwrap());
@@ -268,7 +293,11 @@ fn live_from_stdin_reaches_a_udp_subscriber_as_sample_and_retarget_would() {
     writer.join().unwrap();
     let stdout = reader.join().unwrap();
     let output = child.wait_with_output().unwrap();
-    assert!(output.status.success(), "{}", String::from_utf8_lossy(&output.stderr));
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
     let lines = messages(&stdout);
     // The subscriber got every message of stdout, the end cut to its counts.
     assert_eq!(datagrams.len(), lines.len());
@@ -280,7 +309,10 @@ fn live_from_stdin_reaches_a_udp_subscriber_as_sample_and_retarget_would() {
         assert_eq!(*datagram, line);
     }
     let (gesture, summary) = check_stream(&lines, &limits("demo", None));
-    assert_eq!(datagrams.last().unwrap()["summary"]["ticks"], summary["ticks"]);
+    assert_eq!(
+        datagrams.last().unwrap()["summary"]["ticks"],
+        summary["ticks"]
+    );
     assert_eq!(summary["clock"], "wall");
     assert_eq!(summary["held_ticks"], 0, "{summary:#}");
     // 4.5 s: 68 frames in 3 windows; 50 Hz ticks up to the last frame.
@@ -297,7 +329,10 @@ fn live_from_stdin_reaches_a_udp_subscriber_as_sample_and_retarget_would() {
     // Window 1 hears speech up to 4 s (frame 60); paced at real time, that
     // is not known before 4 s.
     let second = &summary["per_window"][1];
-    assert!(second["audio_available_s"].as_f64().unwrap() >= 3.9, "{second}");
+    assert!(
+        second["audio_available_s"].as_f64().unwrap() >= 3.9,
+        "{second}"
+    );
     assert_same_as_offline(&gesture, &offline(&wav_path, dir.path(), "demo", None));
 }
 
@@ -331,12 +366,19 @@ fn live_from_a_wav_onto_each_real_robot_matches_sample_and_retarget() {
         ];
         args.extend(SAMPLING);
         let output = gestadapt(&args);
-        assert!(output.status.success(), "{robot}: {}", String::from_utf8_lossy(&output.stderr));
+        assert!(
+            output.status.success(),
+            "{robot}: {}",
+            String::from_utf8_lossy(&output.stderr)
+        );
         let lines = messages(&String::from_utf8(output.stdout).unwrap());
         let (gesture, summary) = check_stream(&lines, &limits(robot, Some(&urdf)));
         assert_eq!(summary["clock"], "virtual");
         assert_eq!(summary["held_ticks"], 0);
         assert_eq!(lines[0]["t0_unix_s"], Value::Null);
-        assert_same_as_offline(&gesture, &offline(&wav_path, dir.path(), robot, Some(&urdf)));
+        assert_same_as_offline(
+            &gesture,
+            &offline(&wav_path, dir.path(), robot, Some(&urdf)),
+        );
     }
 }

@@ -30,9 +30,7 @@ const MJCF: [&str; 3] = [
 ];
 
 fn demo_profile() -> Profile {
-    let (raw, path) = RawProfile::find("demo").unwrap();
-    raw.resolve(&path, Path::new("demo_humanoid.urdf"), Some(DEMO_URDF))
-        .unwrap()
+    Profile::demo()
 }
 
 /// The real robots' profiles, or `None` after a loud skip.

@@ -57,7 +57,10 @@ mod tests {
         for i in 1..=n {
             at(&from, &to, i, n, &mut q);
             for j in 0..3 {
-                assert!((q[j] - last[j]).abs() <= velocity[j] / rate, "tick {i} joint {j}");
+                assert!(
+                    (q[j] - last[j]).abs() <= velocity[j] / rate,
+                    "tick {i} joint {j}"
+                );
             }
             last.clone_from(&q);
         }

@@ -118,6 +118,9 @@ pub struct Summary {
     pub real_time_factor: f64,
     /// Latest a command went out after its playback time, ms (wall clock).
     pub late_emission_ms_max: f64,
+    /// Retargeting of one gesture tick (its QPs), µs.
+    pub retarget_us_mean: f64,
+    pub retarget_us_max: f64,
     pub per_window: Vec<WindowTiming>,
     /// Why generation stopped early, when it did.
     pub error: Option<String>,
@@ -202,7 +205,14 @@ impl Track {
     }
 
     /// Waits for tick `k` until `deadline` (forever without one).
-    fn wait(&mut self, k: usize, at: &Resampling, rx: &Receiver<Event>, deadline: Option<Instant>, origin: Instant) {
+    fn wait(
+        &mut self,
+        k: usize,
+        at: &Resampling,
+        rx: &Receiver<Event>,
+        deadline: Option<Instant>,
+        origin: Instant,
+    ) {
         while !self.ready(k, at) && !self.over(k, at) {
             let event = match deadline {
                 None => rx.recv().map_err(|_| RecvTimeoutError::Disconnected),
@@ -306,7 +316,10 @@ fn robot_boxes(plan: &Plan) -> Result<Vec<WorkspaceBox>, LiveError> {
         .into_iter()
         .map(|b| {
             let stored = b.map(|v| f64::from(v as f32));
-            Ok(WorkspaceBox::checked(NormalisedBox::new(stored)?, plan.profile)?)
+            Ok(WorkspaceBox::checked(
+                NormalisedBox::new(stored)?,
+                plan.profile,
+            )?)
         })
         .collect()
 }
@@ -359,6 +372,7 @@ pub(crate) fn command(
         first_at: None,
     };
     let mut held_ticks = 0;
+    let mut retarget_us: Vec<f64> = Vec::new();
     // The first tick: its pose decides the blend in.
     track.wait(0, &at, &rx, None, origin);
     if track.over(0, &at) && track.failed.is_none() {
@@ -368,15 +382,27 @@ pub(crate) fn command(
     let mut blend_out_ticks = 0;
     if !track.over(0, &at) {
         let qp_error = |e: gestadapt_robots::qp::QpError| format!("the QP failed at tick 0: {e}");
-        match retargeter.follow(&mut follow, &at.target(&track.targets, 0), period_s, Some(box_of(0, &at))) {
-            Ok(_) => {}
+        let started = Instant::now();
+        match retargeter.follow(
+            &mut follow,
+            &at.target(&track.targets, 0),
+            period_s,
+            Some(box_of(0, &at)),
+        ) {
+            Ok(_) => retarget_us.push(started.elapsed().as_secs_f64() * 1e6),
             Err(e) => track.failed = Some(qp_error(e)),
         }
     }
     if track.failed.is_none() {
         let retargeted = Instant::now();
         let first = follow.q.clone();
-        let n = blend::ticks(&profile.neutral, &first, &profile.velocity, plan.rate_hz, plan.blend_s);
+        let n = blend::ticks(
+            &profile.neutral,
+            &first,
+            &profile.velocity,
+            plan.rate_hz,
+            plan.blend_s,
+        );
         emitter.blend_in = n;
         let now = Instant::now();
         emitter.t0 = Some(now + Duration::from_secs_f64(n as f64 * period_s));
@@ -409,7 +435,9 @@ pub(crate) fn command(
         let mut k = 1;
         loop {
             let deadline = match plan.clock {
-                Clock::Wall => emitter.t0.map(|t0| t0 + Duration::from_secs_f64(k as f64 * period_s)),
+                Clock::Wall => emitter
+                    .t0
+                    .map(|t0| t0 + Duration::from_secs_f64(k as f64 * period_s)),
                 Clock::Virtual => None,
             };
             track.wait(k, &at, &rx, deadline, origin);
@@ -422,33 +450,48 @@ pub(crate) fn command(
             if held {
                 follow.hold();
                 held_ticks += 1;
-                if let Some(timing) = track.timings.get_mut(w) {
+                // The miss is the window holding the last frame the tick needs.
+                let late = (at.frames_needed(k) - 1) / TARGET;
+                if let Some(timing) = track.timings.get_mut(late) {
                     timing.held_ticks += 1;
                 } else {
-                    // The window is not even generated yet: counted when it is.
-                    track.pending_held(w);
+                    // Not generated yet: counted when it is.
+                    track.pending_held(late);
                 }
             } else {
                 let target = at.target(&track.targets, k);
-                if let Err(e) = retargeter.follow(&mut follow, &target, period_s, Some(box_of(k, &at))) {
+                let started = Instant::now();
+                if let Err(e) =
+                    retargeter.follow(&mut follow, &target, period_s, Some(box_of(k, &at)))
+                {
                     track.failed = Some(format!("the QP failed at gesture tick {k}: {e}"));
                     break;
                 }
-                retargeted = Some(Instant::now());
+                let now = Instant::now();
+                retarget_us.push((now - started).as_secs_f64() * 1e6);
+                retargeted = Some(now);
             }
             let emitted = emitter.emit(&follow.q.clone(), Phase::Gesture, held)?;
             gesture_ticks += 1;
             if let (Some(retargeted), Some(timing)) = (retargeted, track.timings.get_mut(w)) {
                 if timing.first_tick_retargeted_s.is_none() {
-                    timing.first_tick_retargeted_s = Some(retargeted.duration_since(origin).as_secs_f64());
-                    timing.first_tick_emitted_s = Some(emitted.duration_since(origin).as_secs_f64());
+                    timing.first_tick_retargeted_s =
+                        Some(retargeted.duration_since(origin).as_secs_f64());
+                    timing.first_tick_emitted_s =
+                        Some(emitted.duration_since(origin).as_secs_f64());
                 }
             }
             k += 1;
         }
         // Back to the neutral pose.
         let last = follow.q.clone();
-        let n = blend::ticks(&last, &profile.neutral, &profile.velocity, plan.rate_hz, plan.blend_s);
+        let n = blend::ticks(
+            &last,
+            &profile.neutral,
+            &profile.velocity,
+            plan.rate_hz,
+            plan.blend_s,
+        );
         for i in 1..=n {
             blend::at(&last, &profile.neutral, i, n, &mut q);
             emitter.emit(&q, Phase::BlendOut, false)?;
@@ -494,11 +537,143 @@ pub(crate) fn command(
         playback_delay_s: emitter.t0.zip(first_available).map(|(t, a)| since(t) - a),
         generate_s_mean: generate_total / track.generate_s.len().max(1) as f64,
         generate_s_max: track.generate_s.iter().copied().fold(0.0, f64::max),
-        real_time_factor: if speech_s > 0.0 { generate_total / speech_s } else { 0.0 },
+        real_time_factor: if speech_s > 0.0 {
+            generate_total / speech_s
+        } else {
+            0.0
+        },
         late_emission_ms_max: emitter.late_ms,
+        retarget_us_mean: retarget_us.iter().sum::<f64>() / retarget_us.len().max(1) as f64,
+        retarget_us_max: retarget_us.iter().copied().fold(0.0, f64::max),
         per_window: track.timings,
         error: track.failed,
     };
     (emitter.sink)(&Message::End { summary: &summary })?;
     Ok(summary)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::sync::mpsc;
+
+    use gestadapt_dataset::features::{encode, FEATURE_DIM};
+    use gestadapt_dataset::skeleton::{JOINT_COUNT, LEFT_SHOULDER, NECK, PARENTS, RIGHT_SHOULDER};
+    use gestadapt_learning::model::config::Config;
+    use gestadapt_learning::sample::sampler::Sampler;
+    use gestadapt_learning::sample::{Frame, Workspaces};
+    use gestadapt_robots::profile::Profile;
+    use nalgebra::Vector3;
+
+    fn demo() -> Profile {
+        Profile::demo()
+    }
+
+    /// Frame `t` of a slow two-handed swing, facing +Z.
+    fn frame(t: f64) -> Frame {
+        let mut joints = [Vector3::zeros(); JOINT_COUNT];
+        for j in 1..JOINT_COUNT {
+            let p = PARENTS[j].unwrap();
+            let a = j as f64 + 0.4 * (t * 0.8).sin();
+            joints[j] = joints[p] + Vector3::new(0.1 * a.sin(), -0.05, 0.1 + 0.02 * a.cos());
+        }
+        joints[LEFT_SHOULDER] = joints[NECK] + Vector3::new(0.2, -0.05, 0.0);
+        joints[RIGHT_SHOULDER] = joints[NECK] + Vector3::new(-0.2, -0.05, 0.0);
+        let f: [f64; FEATURE_DIM] = encode(&joints).unwrap();
+        f.map(|v| v as f32)
+    }
+
+    fn window(index: usize) -> Event {
+        Event::Window {
+            index,
+            frames: (0..TARGET)
+                .map(|i| frame((index * TARGET + i) as f64 / FPS))
+                .collect(),
+            available: Instant::now(),
+            generated: Instant::now(),
+        }
+    }
+
+    /// Window 1 comes a second after its first tick was due: the stream
+    /// holds the last pose (never stopping: every tick goes out, at its
+    /// time), counts the misses against window 1, and moves on from the
+    /// held pose within the velocity limits when the window comes.
+    #[test]
+    fn a_late_window_holds_the_pose_and_the_stream_goes_on() {
+        let profile = demo();
+        let sampler = Sampler::untrained(
+            &Config::preset("tiny").unwrap(),
+            0,
+            &candle_core::Device::Cpu,
+        )
+        .unwrap();
+        let plan = Plan {
+            profile: &profile,
+            sampler: &sampler,
+            representation: gestadapt_learning::model::config::Representation::Factorised,
+            settings: gestadapt_learning::sample::sampler::Settings::paper(500),
+            history: None,
+            workspaces: Workspaces::All(
+                NormalisedBox::new([-2.0, 2.0, -2.0, 2.0, -2.0, 2.0]).unwrap(),
+            ),
+            seed: 0,
+            rate_hz: 50.0,
+            lookahead_s: None,
+            clock: Clock::Wall,
+            blend_s: 0.1,
+        };
+        let speech = Speech::new();
+        let (tx, rx) = mpsc::channel();
+        tx.send(window(0)).unwrap();
+        let feeder = std::thread::spawn(move || {
+            // Window 0 covers the ticks to 1.94 s after its blend in; this
+            // one comes at 3 s.
+            std::thread::sleep(Duration::from_secs(3));
+            tx.send(window(1)).unwrap();
+            tx.send(Event::Ended { frames: 2 * TARGET }).unwrap();
+        });
+        let mut ticks: Vec<(usize, f64, Phase, bool, Vec<f64>)> = Vec::new();
+        let mut sink = |m: &Message| {
+            if let Message::Tick {
+                tick,
+                t,
+                phase,
+                held,
+                q,
+            } = m
+            {
+                ticks.push((*tick, *t, *phase, *held, q.to_vec()));
+            }
+            Ok(())
+        };
+        let summary = command(&plan, &speech, rx, &mut sink).unwrap();
+        feeder.join().unwrap();
+        assert!(summary.error.is_none(), "{:?}", summary.error);
+        // 60 frames at 15 Hz, ticks at 50 Hz up to the last frame.
+        assert_eq!(summary.gesture_ticks, 197);
+        assert_eq!(summary.ticks, ticks.len());
+        assert!(summary.held_ticks >= 20, "{} held", summary.held_ticks);
+        assert_eq!(summary.late_windows, 1);
+        assert_eq!(summary.per_window[1].held_ticks, summary.held_ticks);
+        assert_eq!(summary.range_violations + summary.velocity_violations, 0);
+        let held: Vec<_> = ticks.iter().filter(|t| t.3).collect();
+        assert_eq!(held.len(), summary.held_ticks);
+        // The held ticks are one run, all of one pose, that of the tick before.
+        let first = ticks.iter().position(|t| t.3).unwrap();
+        assert!(ticks[first..first + held.len()].iter().all(|t| t.3));
+        for t in &ticks[first..first + held.len()] {
+            assert_eq!(t.4, ticks[first - 1].4);
+        }
+        // Numbered in order, 20 ms apart, whatever was late.
+        for (i, t) in ticks.iter().enumerate() {
+            assert_eq!(t.0, i);
+            let due = (i as f64 - summary.blend_in_ticks as f64) / 50.0;
+            assert!((t.1 - due).abs() < 1e-12);
+        }
+        // After the window came the robot moves again.
+        let after = &ticks[first + held.len()..];
+        assert!(after
+            .iter()
+            .any(|t| t.2 == Phase::Gesture && t.4 != ticks[first - 1].4));
+    }
 }

@@ -26,7 +26,6 @@ pub mod speech;
 use std::sync::mpsc;
 use std::time::Instant;
 
-use gestadapt_dataset::audio::DATASET_RATE_HZ;
 use gestadapt_dataset::shard::{audio_start, TARGET};
 use gestadapt_learning::model::config::Representation;
 use gestadapt_learning::sample::sampler::{Sampler, Settings};
@@ -83,8 +82,8 @@ impl Plan<'_> {
         match self.lookahead_s {
             None => needed,
             Some(s) => {
-                let ahead = (s * f64::from(DATASET_RATE_HZ)).round() as i64;
-                let until = audio_start((w * TARGET) as i64).saturating_add(ahead);
+                let first = audio_start(Continuation::audio_first_frame(w));
+                let until = first + sample::listening_cut(s) as i64;
                 needed.min(usize::try_from(until).unwrap_or(0))
             }
         }
@@ -100,7 +99,9 @@ pub(crate) enum Event {
         generated: Instant,
     },
     /// The speech ended: the track has this many frames.
-    Ended { frames: usize },
+    Ended {
+        frames: usize,
+    },
     Failed(String),
 }
 
@@ -146,11 +147,15 @@ fn generate(plan: &Plan, speech: &Speech, tx: mpsc::Sender<Event>) {
             Err(e) => return fail(e.to_string()),
         },
     };
-    let mut track =
-        match Continuation::new(plan.representation, plan.history.as_deref(), rest, plan.seed) {
-            Ok(track) => track,
-            Err(e) => return fail(e.to_string()),
-        };
+    let mut track = match Continuation::new(
+        plan.representation,
+        plan.history.as_deref(),
+        rest,
+        plan.seed,
+    ) {
+        Ok(track) => track,
+        Err(e) => return fail(e.to_string()),
+    };
     loop {
         let w = track.windows();
         let known = match speech.wait(plan.audio_known(w), Continuation::audio_first_frame(w)) {

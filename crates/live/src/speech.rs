@@ -223,7 +223,9 @@ mod tests {
 
     #[test]
     fn pcm16_split_anywhere_reads_back_every_sample() {
-        let values: Vec<i16> = (0..5000).map(|i| ((i * 37) % 65536 - 32768) as i16).collect();
+        let values: Vec<i16> = (0..5000)
+            .map(|i| ((i * 37) % 65536 - 32768) as i16)
+            .collect();
         let bytes: Vec<u8> = values.iter().flat_map(|v| v.to_le_bytes()).collect();
         let speech = Speech::new();
         feed_pcm16(
@@ -247,7 +249,12 @@ mod tests {
         let speech = Speech::new();
         feed_pcm16(speech.clone(), std::io::repeat(0), "stdin".into(), 16_000);
         let error = speech.wait(usize::MAX, 0).unwrap_err();
-        assert!(error.to_string().starts_with("stdin: more than 16000 samples (1 s"), "{error}");
+        assert!(
+            error
+                .to_string()
+                .starts_with("stdin: more than 16000 samples (1 s"),
+            "{error}"
+        );
     }
 
     #[test]

@@ -185,6 +185,15 @@ pub struct Profile {
     pub settings: Settings,
 }
 
+impl Profile {
+    /// The built-in demo robot, resolved against its built-in URDF.
+    pub fn demo() -> Profile {
+        let (raw, path) = RawProfile::find("demo").expect("the demo profile is built in");
+        raw.resolve(&path, Path::new("robots/demo/demo_humanoid.urdf"), Some(DEMO_URDF))
+            .expect("the demo profile resolves against its URDF")
+    }
+}
+
 impl RawProfile {
     /// A built-in profile by name, or a profile file when `name` ends in
     /// `.toml`.

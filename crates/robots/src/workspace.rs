@@ -119,13 +119,9 @@ impl WorkspaceBox {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::profile::{RawProfile, DEMO_URDF};
-    use std::path::Path;
 
     fn demo() -> Profile {
-        let (raw, path) = RawProfile::find("demo").unwrap();
-        raw.resolve(&path, Path::new("demo.urdf"), Some(DEMO_URDF))
-            .unwrap()
+        Profile::demo()
     }
 
     #[test]

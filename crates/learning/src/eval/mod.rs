@@ -95,6 +95,9 @@ pub struct EvalOptions {
     pub settings: Settings,
     pub boxes: Boxes,
     pub audio: Audio,
+    /// Listening: each window hears only its history's audio and the first
+    /// S seconds of its own, silence after (live's `--lookahead`).
+    pub lookahead_s: Option<f64>,
     /// Evaluate only this many windows, spread evenly over the split.
     pub limit: Option<usize>,
     pub seed: u64,
@@ -173,6 +176,7 @@ pub struct Report {
     pub split: String,
     pub boxes: Boxes,
     pub audio: Audio,
+    pub lookahead_s: Option<f64>,
     pub windows: usize,
     /// Windows with at least one audio onset (those BC averages over).
     pub windows_with_onsets: usize,
@@ -440,6 +444,7 @@ pub fn evaluate(options: &EvalOptions, on: &mut dyn FnMut(Progress)) -> Result<R
                     &settings,
                     seed,
                     options.batch,
+                    options.lookahead_s,
                     &mut |n| {
                         done += n;
                         on(Progress { done, total });
@@ -470,6 +475,7 @@ pub fn evaluate(options: &EvalOptions, on: &mut dyn FnMut(Progress)) -> Result<R
         split: options.split.clone(),
         boxes: options.boxes,
         audio: options.audio,
+        lookahead_s: options.lookahead_s,
         windows: chosen.len(),
         windows_with_onsets: prepared.iter().filter(|p| !p.onsets.is_empty()).count(),
         sampler: match options.settings.method {
@@ -495,6 +501,7 @@ fn one_run(
     settings: &Settings,
     seed: u64,
     batch: usize,
+    lookahead_s: Option<f64>,
     on_windows: &mut dyn FnMut(u64),
 ) -> Result<RunMetrics, EvalError> {
     let representation = loaded.meta.config.model.representation;
@@ -524,6 +531,13 @@ fn one_run(
                 .map(|w| w.audio)
                 .collect::<Vec<_>>()
         };
+        let mut heard: Vec<Vec<i16>> = heard;
+        if let Some(s) = lookahead_s {
+            let cut = sample::listening_cut(s);
+            for audio in &mut heard {
+                audio[cut..].fill(0);
+            }
+        }
         let requests = chunk
             .iter()
             .zip(&windows)

@@ -84,7 +84,7 @@ fn cells(row: &Row) -> [String; 4] {
 pub fn markdown(report: &Report) -> String {
     let runs = report.rows.first().map_or(0, |r| r.runs.len());
     let mut out = format!(
-        "Evaluation over {runs} run{} of {} {} windows ({} boxes, {} audio), sampler {}; BC over the {} windows with speech onsets; FGD extractor sha256 {}.\n\n",
+        "Evaluation over {runs} run{} of {} {} windows ({} boxes, {} audio{}), sampler {}; BC over the {} windows with speech onsets; FGD extractor sha256 {}.\n\n",
         if runs == 1 { "" } else { "s" },
         report.windows,
         report.split,
@@ -95,6 +95,10 @@ pub fn markdown(report: &Report) -> String {
         match report.audio {
             super::Audio::Own => "their own",
             super::Audio::Swap => "swapped",
+        },
+        match report.lookahead_s {
+            Some(s) => format!(", heard up to {s} s into each window"),
+            None => String::new(),
         },
         report.sampler,
         report.windows_with_onsets,

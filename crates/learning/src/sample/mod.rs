@@ -131,6 +131,15 @@ fn step_name(step: usize) -> String {
     }
 }
 
+/// Samples of a window's audio slice that a listener with `lookahead_s`
+/// seconds knows: its 4 history frames and that much of its own speech
+/// (live's `--lookahead`, eval's listening condition); the rest is silence.
+pub fn listening_cut(lookahead_s: f64) -> usize {
+    let rate = f64::from(DATASET_RATE_HZ);
+    let cut = (HISTORY as f64 / 15.0 + lookahead_s.max(0.0)) * rate;
+    (cut.round() as usize).min(gestadapt_dataset::shard::AUDIO_SAMPLES)
+}
+
 /// 15 Hz frames for `samples` at 16 kHz: ⌈15·samples/16000⌉.
 pub fn frames_for(samples: usize) -> usize {
     (15 * samples).div_ceil(DATASET_RATE_HZ as usize)

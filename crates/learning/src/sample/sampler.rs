@@ -252,6 +252,45 @@ impl Sampler {
         }
     }
 
+    /// A sampler of `config` with seeded, untrained weights, for
+    /// benchmarks and tests of the machinery around it (its speed and its
+    /// mechanics do not depend on the weights). The normaliser is centred
+    /// on a plausible upper-body pose (so the rest pose encodes) with a
+    /// spread of 0.5, the size of unit-direction components.
+    pub fn untrained(
+        config: &crate::model::config::Config,
+        seed: u64,
+        device: &Device,
+    ) -> Result<Sampler, crate::model::params::ParamsError> {
+        use gestadapt_dataset::skeleton::{JOINT_COUNT, PARENTS};
+        use nalgebra::Vector3;
+        let mut params =
+            crate::model::params::Params::fresh_frozen(Rng::new(seed), DType::F32, device);
+        let model = Denoiser::new(&mut params, &config.model)?;
+        let representation = config.model.representation;
+        // Every bone down and a little forward, bent joint by joint: no
+        // two bones of a hand are parallel, so its palm frame exists.
+        let mut joints = [Vector3::zeros(); JOINT_COUNT];
+        for j in 1..JOINT_COUNT {
+            let parent = PARENTS[j].expect("every joint but spine3 has a parent");
+            let a = j as f64;
+            joints[j] = joints[parent] + Vector3::new(0.1 * a.sin(), -0.05, 0.1 + 0.02 * a.cos());
+        }
+        let frame = gestadapt_dataset::features::encode(&joints)
+            .expect("the pose above encodes")
+            .map(|v| v as f32);
+        let mean = crate::model::data::to_representation(&frame, representation);
+        let process = Process {
+            schedule: Schedule::new(&config.diffusion),
+            normaliser: Normaliser {
+                std: vec![0.5; mean.len()],
+                mean,
+            },
+            decoder: WristDecoder::new(representation),
+        };
+        Ok(Sampler::from_parts(model, process, device))
+    }
+
     /// Frame width of the model's representation.
     pub fn dim(&self) -> usize {
         self.process.dim()
