@@ -382,3 +382,59 @@ fn live_from_a_wav_onto_each_real_robot_matches_sample_and_retarget() {
         );
     }
 }
+
+#[test]
+fn listening_with_a_lookahead_hears_less_of_each_window() {
+    let test = "listening_with_a_lookahead_hears_less_of_each_window";
+    let dir = tempfile::tempdir().unwrap();
+    let Some((wav_path, _)) = speech(test, dir.path(), 4.5) else {
+        return;
+    };
+    let run = |lookahead: &str| {
+        let rate = RATE.to_string();
+        let mut args = vec![
+            "live",
+            "--checkpoint",
+            s(model()),
+            "--robot",
+            "demo",
+            "--audio",
+            s(&wav_path),
+            BOX,
+            "--rate",
+            &rate,
+            "--lookahead",
+            lookahead,
+            "--out",
+            "-",
+        ];
+        args.extend(SAMPLING);
+        let output = gestadapt(&args);
+        assert!(
+            output.status.success(),
+            "{}",
+            String::from_utf8_lossy(&output.stderr)
+        );
+        let lines = messages(&String::from_utf8(output.stdout).unwrap());
+        check_stream(&lines, &limits("demo", None))
+    };
+    let offline = offline(&wav_path, dir.path(), "demo", None);
+    // A window hears 4 history frames and 2 s of its own: 3 s ahead is all of it.
+    let (all, summary) = run("3");
+    assert_eq!(summary["lookahead_s"], 3.0);
+    assert_same_as_offline(&all, &offline);
+    // Half a second ahead: silence for the rest of each window, other motion,
+    // as many ticks, all within the limits (`check_stream`).
+    let (half, _) = run("0.5");
+    assert_eq!(half.len(), offline.len());
+    let differ = half
+        .iter()
+        .zip(&offline)
+        .filter(|(a, b)| a[..] != b[1..])
+        .count();
+    assert!(
+        differ > half.len() / 2,
+        "{differ} of {} ticks differ",
+        half.len()
+    );
+}

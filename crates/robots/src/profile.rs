@@ -189,8 +189,12 @@ impl Profile {
     /// The built-in demo robot, resolved against its built-in URDF.
     pub fn demo() -> Profile {
         let (raw, path) = RawProfile::find("demo").expect("the demo profile is built in");
-        raw.resolve(&path, Path::new("robots/demo/demo_humanoid.urdf"), Some(DEMO_URDF))
-            .expect("the demo profile resolves against its URDF")
+        raw.resolve(
+            &path,
+            Path::new("robots/demo/demo_humanoid.urdf"),
+            Some(DEMO_URDF),
+        )
+        .expect("the demo profile resolves against its URDF")
     }
 }
 

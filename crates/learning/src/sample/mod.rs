@@ -419,6 +419,25 @@ mod tests {
     use super::*;
 
     #[test]
+    fn a_listener_knows_the_history_and_its_lookahead() {
+        // 4 frames at 15 Hz: 4266.7 samples, rounded.
+        assert_eq!(listening_cut(0.0), 4267);
+        assert_eq!(listening_cut(0.5), 4267 + 8000);
+        assert_eq!(listening_cut(-1.0), 4267);
+        // Beyond the window's end: all of its audio.
+        assert_eq!(listening_cut(2.5), gestadapt_dataset::shard::AUDIO_SAMPLES);
+        assert_eq!(
+            listening_cut(2.0),
+            36_267.min(gestadapt_dataset::shard::AUDIO_SAMPLES)
+        );
+        // Window w hears 36,266 samples from frame 30w − 4: window 0 from
+        // sample −4267 (zeros before the track), so it needs the first
+        // 31,999; window 1 from sample 27,733.
+        assert_eq!(Continuation::audio_needed(0), 31_999);
+        assert_eq!(Continuation::audio_needed(1), 27_733 + 36_266);
+    }
+
+    #[test]
     fn frames_cover_the_audio_at_15_hz() {
         assert_eq!(frames_for(16_000), 15);
         assert_eq!(frames_for(16_001), 16);
