@@ -104,7 +104,7 @@ fn main() {
                 rate_hz: RATE_HZ,
                 lookahead_s: None,
                 clock: Clock::Wall,
-                blend_s: 0.5,
+                blend_s: gestadapt_live::DEFAULT_BLEND_S,
             };
             let speech = Speech::new();
             speech::feed_paced(speech.clone(), audio.samples[..samples].to_vec());

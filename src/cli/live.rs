@@ -85,7 +85,7 @@ pub struct LiveArgs {
     realtime: bool,
     /// Shortest blend from the neutral pose into the gesture and back, s;
     /// also the slack every later window has on its deadline.
-    #[arg(long, value_name = "S", default_value_t = 0.5)]
+    #[arg(long, value_name = "S", default_value_t = gestadapt_live::DEFAULT_BLEND_S)]
     blend: f64,
     /// Publish every message as a UDP datagram to the subscribers of this
     /// address (send any datagram to it to subscribe, `bye` to leave).

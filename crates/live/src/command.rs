@@ -471,7 +471,7 @@ pub(crate) fn command(
                 retarget_us.push((now - started).as_secs_f64() * 1e6);
                 retargeted = Some(now);
             }
-            let emitted = emitter.emit(&follow.q.clone(), Phase::Gesture, held)?;
+            let emitted = emitter.emit(&follow.q, Phase::Gesture, held)?;
             gesture_ticks += 1;
             if let (Some(retargeted), Some(timing)) = (retargeted, track.timings.get_mut(w)) {
                 if timing.first_tick_retargeted_s.is_none() {

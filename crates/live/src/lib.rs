@@ -35,6 +35,11 @@ use gestadapt_robots::profile::Profile;
 pub use command::{Message, Phase, Summary, WindowTiming};
 use speech::{Speech, SpeechError};
 
+/// The shortest blend in and out, seconds, unless told otherwise: also the
+/// slack of every later window on its deadline. One second covers `paper`
+/// at DDIM 10 on 2 cores, whose windows vary by ±0.3 s around 1.1 s.
+pub const DEFAULT_BLEND_S: f64 = 1.0;
+
 /// When commands are emitted.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
 #[serde(rename_all = "snake_case")]

@@ -8,6 +8,7 @@ use std::sync::{Arc, Condvar, Mutex};
 use std::time::{Duration, Instant};
 
 use gestadapt_dataset::audio::DATASET_RATE_HZ;
+use gestadapt_dataset::shard::AUDIO_SAMPLES;
 
 /// Speech known so far, and whether more will come.
 pub struct Speech {
@@ -19,7 +20,10 @@ pub struct Speech {
 
 #[derive(Default)]
 struct State {
+    /// The samples from `dropped` on: those before it no window will hear
+    /// again (so a long stream holds a few seconds, not all of itself).
     samples: Vec<f32>,
+    dropped: usize,
     ended: bool,
     error: Option<String>,
     cancelled: bool,
@@ -93,7 +97,8 @@ impl Speech {
     /// Blocks until `needed` samples are known or the speech ends, then
     /// cuts the slice of 36,266 samples from `first_frame` (15 Hz) out of
     /// the first `needed` samples: what a listener that knows only those
-    /// would hear.
+    /// would hear. The samples before the slice are let go: each wait must
+    /// start at or after the one before it.
     pub fn wait(&self, needed: usize, first_frame: i64) -> Result<Known, SpeechError> {
         let mut state = self.state();
         loop {
@@ -103,15 +108,34 @@ impl Speech {
             if let Some(error) = &state.error {
                 return Err(SpeechError::Read(error.clone()));
             }
-            if state.samples.len() >= needed || state.ended {
+            if state.dropped + state.samples.len() >= needed || state.ended {
                 break;
             }
             state = self.arrived.wait(state).unwrap_or_else(|e| e.into_inner());
         }
-        let known = state.samples.len().min(needed);
+        let total = state.dropped + state.samples.len();
+        let known = total.min(needed) as i64;
+        // `audio_slice` of the track's first `known` samples, from what is kept.
+        let first = gestadapt_dataset::shard::audio_start(first_frame);
+        let dropped = state.dropped as i64;
+        let mut slice = vec![0.0f32; AUDIO_SAMPLES];
+        let (from, to) = (
+            first.max(dropped),
+            (first + AUDIO_SAMPLES as i64).min(known),
+        );
+        if from < to {
+            slice[(from - first) as usize..(to - first) as usize].copy_from_slice(
+                &state.samples[(from - dropped) as usize..(to - dropped) as usize],
+            );
+        }
+        if first > dropped {
+            let keep_from = ((first - dropped) as usize).min(state.samples.len());
+            state.samples.drain(..keep_from);
+            state.dropped += keep_from;
+        }
         Ok(Known {
-            slice: gestadapt_dataset::shard::audio_slice(&state.samples[..known], first_frame),
-            samples: state.samples.len(),
+            slice: gestadapt_formats::wav::to_i16(&slice),
+            samples: total,
             ended: state.ended,
         })
     }
@@ -255,6 +279,31 @@ mod tests {
                 .starts_with("stdin: more than 16000 samples (1 s"),
             "{error}"
         );
+    }
+
+    /// Window after window, the slices are `audio_slice` of the whole
+    /// track, while what is kept stays within a window of audio.
+    #[test]
+    fn slices_match_the_whole_track_while_old_speech_is_let_go() {
+        let track: Vec<f32> = (0..200_000)
+            .map(|i| ((i % 977) as f32 - 488.0) / 1000.0)
+            .collect();
+        let speech = Speech::new();
+        feed_all(&speech, &track);
+        for w in 0..6i64 {
+            let first_frame = 30 * w - 4;
+            let known = speech.wait(usize::MAX, first_frame).unwrap();
+            assert_eq!(
+                known.slice,
+                gestadapt_dataset::shard::audio_slice(&track, first_frame)
+            );
+            assert_eq!(known.samples, track.len());
+            let state = speech.state();
+            assert_eq!(
+                state.dropped as i64,
+                gestadapt_dataset::shard::audio_start(first_frame).max(0)
+            );
+        }
     }
 
     #[test]
