@@ -37,7 +37,7 @@ use speech::{Speech, SpeechError};
 
 /// The shortest blend in and out, seconds, unless told otherwise: also the
 /// slack of every later window on its deadline. One second covers `paper`
-/// at DDIM 10 on 2 cores, whose windows vary by ±0.3 s around 1.1 s.
+/// at DDIM 10 on 2 cores, whose windows took 0.9 to 1.6 s there.
 pub const DEFAULT_BLEND_S: f64 = 1.0;
 
 /// When commands are emitted.
