@@ -204,6 +204,45 @@ fn assert_same_as_offline(gesture: &[Vec<f64>], offline: &[Vec<f64>]) {
     }
 }
 
+/// `live` from a WAV (virtual clock) onto `robot` with `extra` arguments:
+/// its stream, checked by [`check_stream`], and the stream's messages.
+fn live_from_wav(
+    wav: &Path,
+    robot: &str,
+    urdf: Option<&Path>,
+    extra: &[&str],
+) -> (Vec<Value>, Vec<Vec<f64>>, Value) {
+    let rate = RATE.to_string();
+    let mut args = vec![
+        "live",
+        "--checkpoint",
+        s(model()),
+        "--robot",
+        robot,
+        "--audio",
+        s(wav),
+        BOX,
+        "--rate",
+        &rate,
+        "--out",
+        "-",
+    ];
+    if let Some(urdf) = urdf {
+        args.extend(["--urdf", s(urdf)]);
+    }
+    args.extend(SAMPLING);
+    args.extend(extra);
+    let output = gestadapt(&args);
+    assert!(
+        output.status.success(),
+        "{robot}: {}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let lines = messages(&String::from_utf8(output.stdout).unwrap());
+    let (gesture, summary) = check_stream(&lines, &limits(robot, urdf));
+    (lines, gesture, summary)
+}
+
 #[test]
 fn live_from_stdin_reaches_a_udp_subscriber_as_sample_and_retarget_would() {
     let test = "live_from_stdin_reaches_a_udp_subscriber_as_sample_and_retarget_would";
@@ -347,32 +386,7 @@ fn live_from_a_wav_onto_each_real_robot_matches_sample_and_retarget() {
         let Some(urdf) = shared(test, relative) else {
             return;
         };
-        let rate = RATE.to_string();
-        let mut args = vec![
-            "live",
-            "--checkpoint",
-            s(model()),
-            "--robot",
-            robot,
-            "--urdf",
-            s(&urdf),
-            "--audio",
-            s(&wav_path),
-            BOX,
-            "--rate",
-            &rate,
-            "--out",
-            "-",
-        ];
-        args.extend(SAMPLING);
-        let output = gestadapt(&args);
-        assert!(
-            output.status.success(),
-            "{robot}: {}",
-            String::from_utf8_lossy(&output.stderr)
-        );
-        let lines = messages(&String::from_utf8(output.stdout).unwrap());
-        let (gesture, summary) = check_stream(&lines, &limits(robot, Some(&urdf)));
+        let (lines, gesture, summary) = live_from_wav(&wav_path, robot, Some(&urdf), &[]);
         assert_eq!(summary["clock"], "virtual");
         assert_eq!(summary["held_ticks"], 0);
         assert_eq!(lines[0]["t0_unix_s"], Value::Null);
@@ -391,32 +405,9 @@ fn listening_with_a_lookahead_hears_less_of_each_window() {
         return;
     };
     let run = |lookahead: &str| {
-        let rate = RATE.to_string();
-        let mut args = vec![
-            "live",
-            "--checkpoint",
-            s(model()),
-            "--robot",
-            "demo",
-            "--audio",
-            s(&wav_path),
-            BOX,
-            "--rate",
-            &rate,
-            "--lookahead",
-            lookahead,
-            "--out",
-            "-",
-        ];
-        args.extend(SAMPLING);
-        let output = gestadapt(&args);
-        assert!(
-            output.status.success(),
-            "{}",
-            String::from_utf8_lossy(&output.stderr)
-        );
-        let lines = messages(&String::from_utf8(output.stdout).unwrap());
-        check_stream(&lines, &limits("demo", None))
+        let (_, gesture, summary) =
+            live_from_wav(&wav_path, "demo", None, &["--lookahead", lookahead]);
+        (gesture, summary)
     };
     let offline = offline(&wav_path, dir.path(), "demo", None);
     // A window hears 4 history frames and 2 s of its own: 3 s ahead is all of it.

@@ -232,14 +232,9 @@ impl Track {
     }
 }
 
-/// The frame tick `k` starts from, and its window.
+/// The window of the frame tick `k` starts from.
 fn window_of(k: usize, at: &Resampling) -> usize {
-    let frame = if (at.rate_hz - at.fps).abs() < 1e-9 {
-        k
-    } else {
-        (k as f64 / at.rate_hz * at.fps).floor() as usize
-    };
-    frame / TARGET
+    at.frame(k) / TARGET
 }
 
 /// Emits ticks and counts their limits.

@@ -189,14 +189,21 @@ impl Resampling {
         (duration * self.rate_hz + 1e-9).floor() as usize + 1
     }
 
+    /// The frame tick `k` starts from (it blends it with the next).
+    pub fn frame(&self, k: usize) -> usize {
+        if self.same_rate() {
+            return k;
+        }
+        (k as f64 / self.rate_hz * self.fps).floor() as usize
+    }
+
     /// The frames tick `k` blends: it needs every frame up to the returned
     /// index (exclusive) to be known, of a motion of at least 2 frames.
     pub fn frames_needed(&self, k: usize) -> usize {
         if self.same_rate() {
             return k + 1;
         }
-        let at = k as f64 / self.rate_hz * self.fps;
-        at.floor() as usize + 2
+        self.frame(k) + 2
     }
 
     /// The target of tick `k` (`k < self.ticks(frames.len())`). `frames`
