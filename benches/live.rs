@@ -35,6 +35,8 @@ const BOX: [f64; 6] = [-0.3, 0.3, -0.6, 0.0, 0.2, 0.6];
 const RATE_HZ: f64 = 50.0;
 
 fn main() {
+    // One pool for the products and the kernels, as the CLI runs them.
+    gestadapt_learning::threads::configure(None).expect("threads");
     let mut args: Vec<String> = std::env::args()
         .skip(1)
         .filter(|a| a != "--bench")

@@ -94,6 +94,8 @@ fn peer(preset: &str, repeats: usize, threads: usize) -> Result<f64, String> {
 }
 
 fn main() {
+    // One pool for the products and the kernels, as the CLI runs them.
+    gestadapt_learning::threads::configure(None).expect("threads");
     let mut args: Vec<String> = std::env::args()
         .skip(1)
         .filter(|a| a != "--bench")

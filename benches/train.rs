@@ -102,6 +102,8 @@ fn peer(preset: &str, repeats: usize, threads: usize) -> Result<serde_json::Valu
 }
 
 fn main() {
+    // One pool for the products and the kernels, as the CLI runs them.
+    gestadapt_learning::threads::configure(None).expect("threads");
     let args: Vec<String> = std::env::args()
         .skip(1)
         .filter(|a| !a.starts_with('-'))

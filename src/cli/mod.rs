@@ -51,6 +51,11 @@ pub struct Cli {
     /// and their defaults are in docs/cli.md#limits.
     #[arg(long = "limit", value_name = "NAME=VALUE", global = true)]
     limits: Vec<String>,
+    /// Worker threads for everything that computes in parallel (default:
+    /// `RAYON_NUM_THREADS`, else one per core); `build --jobs` and
+    /// `stats --jobs` still choose their own.
+    #[arg(long, value_name = "N", global = true)]
+    threads: Option<std::num::NonZeroUsize>,
 }
 
 impl Cli {
@@ -281,6 +286,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         .map_err(UsageError)?;
     // Nothing has read the limits yet, so this is the first and only set.
     let _ = gestadapt_formats::limits::set(limits);
+    gestadapt_learning::threads::configure(cli.threads).map_err(UsageError)?;
     match cli.command {
         Command::Inspect(args) => inspect::run(args),
         Command::Convert(args) => convert::run(args),

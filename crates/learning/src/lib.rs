@@ -4,7 +4,8 @@
 //! shards), [`checkpoint`] (the trained model, its optimiser and reader
 //! position, as one safetensors file), [`sample`] (generation inside a wrist
 //! box), [`fgd`] (the feature extractor behind the FGD metric) and [`eval`]
-//! (the paper's metrics over the test windows).
+//! (the paper's metrics over the test windows); [`threads`] sizes the one
+//! thread pool they compute on.
 
 pub mod checkpoint;
 pub mod eval;
@@ -12,4 +13,5 @@ pub mod fgd;
 pub mod model;
 pub mod optimizer;
 pub mod sample;
+pub mod threads;
 pub mod train;

@@ -141,9 +141,7 @@ struct ConvBlock {
 
 impl ConvBlock {
     fn forward(&self, x: &Tensor, norm: &mut Norm) -> Result<Tensor> {
-        let y = self
-            .conv
-            .forward_channels_last(&x.transpose(1, 2)?.contiguous()?)?;
+        let y = self.conv.forward(x)?;
         let Some(bn) = &self.norm else { return Ok(y) };
         let (b, l, c) = y.dims3()?;
         let y = bn.forward(&y.reshape((b * l, c))?, norm)?;

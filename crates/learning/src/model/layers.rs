@@ -7,13 +7,17 @@
 //! is missing or wrong on the CPU: fused
 //! layer norm and `softmax_last_dim` cut the graph, `conv1d`'s kernel
 //! gradient is wrong, and `Linear` on a transposed 3-D input returns
-//! garbage. So layer norm and softmax are composed, the convolution is
-//! im2col plus a matrix product, and every matrix product here runs on a
-//! contiguous 2-D or 4-D operand. Each block's gradients are checked
-//! against finite differences in the tests below.
+//! garbage. So on the CPU layer norm, softmax, GELU, leaky ReLU and the
+//! convolution's im2col are our own kernels with their backward passes
+//! ([`super::fused`]); on other devices they are composed from candle
+//! operations ([`composed`]). Every matrix product runs on a contiguous
+//! 2-D or 4-D operand. Each block's gradients are checked against finite
+//! differences in the tests below, and the fused kernels against the
+//! composed operations.
 
-use candle_core::{Result, Tensor, D};
+use candle_core::{Result, Tensor};
 
+use super::fused::{self, Taps};
 use super::params::{Init, Made, Params};
 
 /// `y = x W + b` over the last dimension; `W` is stored (in, out).
@@ -67,21 +71,87 @@ impl LayerNorm {
     }
 
     pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
-        let centred = x.broadcast_sub(&x.mean_keepdim(D::Minus1)?)?;
-        let variance = centred.sqr()?.mean_keepdim(D::Minus1)?;
-        let normed = centred.broadcast_div(&(variance + LAYER_NORM_EPS)?.sqrt()?)?;
-        normed.broadcast_mul(&self.w)?.broadcast_add(&self.b)
+        if x.device().is_cpu() {
+            fused::layer_norm(x, &self.w, &self.b, LAYER_NORM_EPS)
+        } else {
+            composed::layer_norm(x, &self.w, &self.b, LAYER_NORM_EPS)
+        }
     }
 }
 
-/// Softmax over the last dimension, composed (candle's fused
-/// `softmax_last_dim` has no backward pass). The subtracted maximum is
-/// detached: softmax does not depend on the shift, so neither does its
-/// gradient.
-pub fn softmax(x: &Tensor) -> Result<Tensor> {
-    let shifted = x.broadcast_sub(&x.max_keepdim(D::Minus1)?.detach())?;
-    let e = shifted.exp()?;
-    e.broadcast_div(&e.sum_keepdim(D::Minus1)?)
+/// softmax(scale · x) over the last dimension.
+pub fn softmax(x: &Tensor, scale: f64) -> Result<Tensor> {
+    if x.device().is_cpu() {
+        fused::softmax(x, scale)
+    } else {
+        composed::softmax(&(x * scale)?)
+    }
+}
+
+/// GELU, erf form (PyTorch's `nn.GELU()`).
+pub fn gelu(x: &Tensor) -> Result<Tensor> {
+    if x.device().is_cpu() {
+        fused::gelu(x)
+    } else {
+        x.gelu_erf()
+    }
+}
+
+/// max(x, 0) + slope · min(x, 0).
+pub fn leaky_relu(x: &Tensor, slope: f64) -> Result<Tensor> {
+    if x.device().is_cpu() {
+        fused::leaky_relu(x, slope)
+    } else {
+        composed::leaky_relu(x, slope)
+    }
+}
+
+/// The same operations composed from candle's own, for devices without the
+/// fused kernels; the tests check the kernels against them.
+pub(crate) mod composed {
+    use candle_core::{Result, Tensor, D};
+
+    pub fn layer_norm(x: &Tensor, w: &Tensor, b: &Tensor, eps: f64) -> Result<Tensor> {
+        let centred = x.broadcast_sub(&x.mean_keepdim(D::Minus1)?)?;
+        let variance = centred.sqr()?.mean_keepdim(D::Minus1)?;
+        let normed = centred.broadcast_div(&(variance + eps)?.sqrt()?)?;
+        normed.broadcast_mul(w)?.broadcast_add(b)
+    }
+
+    /// The subtracted maximum is detached: softmax does not depend on the
+    /// shift, so neither does its gradient.
+    pub fn softmax(x: &Tensor) -> Result<Tensor> {
+        let shifted = x.broadcast_sub(&x.max_keepdim(D::Minus1)?.detach())?;
+        let e = shifted.exp()?;
+        e.broadcast_div(&e.sum_keepdim(D::Minus1)?)
+    }
+
+    /// From ReLUs (candle-core has no leaky ReLU).
+    pub fn leaky_relu(x: &Tensor, slope: f64) -> Result<Tensor> {
+        x.relu()? - (x.neg()?.relu()? * slope)?
+    }
+
+    /// im2col of (B, L, C) with `index_select`: (B·L_out, C·K).
+    pub fn im2col(x: &Tensor, taps: super::Taps) -> Result<Tensor> {
+        let (b, l, c) = x.dims3()?;
+        let x = x.transpose(1, 2)?.contiguous()?; // (B, C, L)
+        let x = if taps.padding > 0 {
+            x.pad_with_zeros(2, taps.padding, taps.padding)?
+        } else {
+            x
+        };
+        let out = taps.out_len(l);
+        let k = taps.kernel;
+        let index: Vec<u32> = (0..out)
+            .flat_map(|t| (0..k).map(move |j| (t * taps.stride + j) as u32))
+            .collect();
+        let index = Tensor::from_vec(index, out * k, x.device())?;
+        x.index_select(&index, 2)? // (B, C, out·K)
+            .reshape((b, c, out, k))?
+            .permute((0, 2, 1, 3))?
+            .contiguous()?
+            .reshape((b * out, c * k))
+    }
 }
 
 /// Multi-head attention: queries from `x`, keys and values from `context`
@@ -123,8 +193,8 @@ impl Attention {
         let q = split(self.q.forward(x)?, t)?;
         let k = split(self.k.forward(context)?, s)?;
         let v = split(self.v.forward(context)?, s)?;
-        let scores = (q.matmul(&k.transpose(2, 3)?.contiguous()?)? / (dh as f64).sqrt())?;
-        let mixed = softmax(&scores)?.matmul(&v)?; // (B, H, T, dh)
+        let scores = q.matmul(&k.transpose(2, 3)?.contiguous()?)?;
+        let mixed = softmax(&scores, 1.0 / (dh as f64).sqrt())?.matmul(&v)?; // (B, H, T, dh)
         let merged = mixed.transpose(1, 2)?.contiguous()?.reshape((b, t, d))?;
         self.o.forward(&merged)
     }
@@ -145,25 +215,18 @@ impl Mlp {
     }
 
     pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
-        self.down.forward(&self.up.forward(x)?.gelu_erf()?)
+        self.down.forward(&gelu(&self.up.forward(x)?)?)
     }
 }
 
-/// max(x, 0) + slope · min(x, 0), from ReLUs (candle-core has no leaky ReLU).
-pub fn leaky_relu(x: &Tensor, slope: f64) -> Result<Tensor> {
-    x.relu()? - (x.neg()?.relu()? * slope)?
-}
-
-/// A 1-D convolution over (B, C_in, L) as im2col and one matrix product:
-/// pad, gather the K taps of every output position with `index_select`,
-/// multiply by the (C_in·K, C_out) kernel. candle's own `conv1d` has a
-/// wrong kernel gradient on the CPU.
+/// A 1-D convolution over channels-last (B, L, C_in) as im2col and one
+/// matrix product: gather the K taps of every output position (zero in
+/// the padding), multiply by the (C_in·K, C_out) kernel. candle's own
+/// `conv1d` has a wrong kernel gradient on the CPU.
 pub struct Conv1d {
     w: Tensor,
     b: Tensor,
-    kernel: usize,
-    stride: usize,
-    padding: usize,
+    taps: Taps,
 }
 
 impl Conv1d {
@@ -184,41 +247,32 @@ impl Conv1d {
                 Init::Uniform(a),
             )?,
             b: p.get(&format!("{name}.b"), &[c_out], Init::Uniform(a))?,
-            kernel,
-            stride,
-            padding,
+            taps: Taps {
+                kernel,
+                stride,
+                padding,
+            },
         })
     }
 
     /// Output length for an input of `len`.
     pub fn out_len(&self, len: usize) -> usize {
-        (len + 2 * self.padding - self.kernel) / self.stride + 1
+        self.taps.out_len(len)
     }
 
-    /// (B, C_in, L) → (B, L_out, C_out): channels last, as the next layer
-    /// and the Transformer want them.
-    pub fn forward_channels_last(&self, x: &Tensor) -> Result<Tensor> {
-        let (b, c, l) = x.dims3()?;
-        let x = if self.padding > 0 {
-            x.pad_with_zeros(2, self.padding, self.padding)?
+    /// (B, L, C_in) → (B, L_out, C_out), channels last on both sides.
+    pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
+        let (b, l, _) = x.dims3()?;
+        let columns = if x.device().is_cpu() {
+            fused::im2col(x, self.taps)?
         } else {
-            x.clone()
+            composed::im2col(x, self.taps)?
         };
-        let out = self.out_len(l);
-        let taps: Vec<u32> = (0..out)
-            .flat_map(|t| (0..self.kernel).map(move |k| (t * self.stride + k) as u32))
-            .collect();
-        let taps = Tensor::from_vec(taps, out * self.kernel, x.device())?;
-        let columns = x
-            .index_select(&taps, 2)? // (B, C, out·K)
-            .reshape((b, c, out, self.kernel))?
-            .permute((0, 2, 1, 3))?
-            .contiguous()?
-            .reshape((b * out, c * self.kernel))?;
-        columns
-            .matmul(&self.w)?
-            .broadcast_add(&self.b)?
-            .reshape((b, out, self.w.dim(1)?))
+        columns.matmul(&self.w)?.broadcast_add(&self.b)?.reshape((
+            b,
+            self.out_len(l),
+            self.w.dim(1)?,
+        ))
     }
 }
 
@@ -267,13 +321,13 @@ impl AudioEncoder {
 
     /// (B, samples) in [−1, 1] → (B, frames, dim).
     pub fn forward(&self, audio: &Tensor) -> Result<Tensor> {
-        let mut x = audio.unsqueeze(1)?; // (B, 1, L)
+        let mut x = audio.unsqueeze(2)?; // (B, L, 1)
         for (i, conv) in self.convs.iter().enumerate() {
-            let y = conv.forward_channels_last(&x)?; // (B, L', C)
+            let y = conv.forward(&x)?; // (B, L', C)
             if i + 1 == self.convs.len() {
                 return Ok(y);
             }
-            x = leaky_relu(&y, AUDIO_SLOPE)?.transpose(1, 2)?.contiguous()?;
+            x = leaky_relu(&y, AUDIO_SLOPE)?;
         }
         unreachable!("the encoder has layers")
     }
@@ -307,7 +361,7 @@ impl WorkspaceTokens {
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
-    use candle_core::{DType, Device, Var};
+    use candle_core::{DType, Device, Var, D};
     use gestadapt_dataset::rng::Rng;
 
     pub(crate) fn f64_params(seed: u64) -> Params {
@@ -380,6 +434,159 @@ pub(crate) mod tests {
         (out * r)?.sum_all()
     }
 
+    /// max |a − b| / max |b|.
+    fn relative_diff(a: &Tensor, b: &Tensor) -> f64 {
+        let scalar = |t: Tensor| t.to_dtype(DType::F64).unwrap().to_scalar::<f64>().unwrap();
+        let diff = scalar((a - b).unwrap().abs().unwrap().max_all().unwrap());
+        diff / scalar(b.abs().unwrap().max_all().unwrap()).max(1e-30)
+    }
+
+    /// Runs `op` (inputs → output) and the gradient of Σ out · r with
+    /// respect to every input: (output, gradients).
+    fn with_gradients(
+        inputs: &[Var],
+        r: &Tensor,
+        op: &dyn Fn(&[Tensor]) -> Result<Tensor>,
+    ) -> (Tensor, Vec<Tensor>) {
+        let tensors: Vec<Tensor> = inputs.iter().map(|v| v.as_tensor().clone()).collect();
+        let out = op(&tensors).unwrap();
+        let grads = projection(&out, r).unwrap().backward().unwrap();
+        let grads = tensors
+            .iter()
+            .map(|t| grads.get(t).unwrap().clone())
+            .collect();
+        (out, grads)
+    }
+
+    /// Each fused kernel against the composed candle operations, value and
+    /// gradient: in f64 on small tensors (to 1e-12; the two add in
+    /// different orders), and in f32 on tensors big enough to be split over
+    /// threads (to 1e-5 of the largest entry, f32 round-off over rows of up
+    /// to 512).
+    #[test]
+    fn fused_kernels_match_the_composed_operations() {
+        let taps = Taps {
+            kernel: 5,
+            stride: 2,
+            padding: 3,
+        };
+        let cases = [
+            (DType::F64, vec![2, 3, 8], vec![3, 17, 2], 1e-12),
+            (DType::F32, vec![16, 40, 512], vec![16, 2_000, 8], 1e-5),
+        ];
+        for (dtype, shape, signal, tolerance) in cases {
+            let mut rng = Rng::new(21);
+            let mut draw = |shape: &[usize], scale: f64| {
+                random(&mut rng, shape, scale).to_dtype(dtype).unwrap()
+            };
+            let d = shape[2];
+            let x = Var::from_tensor(&draw(&shape, 2.0)).unwrap();
+            let w = Var::from_tensor(&draw(&[d], 1.0)).unwrap();
+            let b = Var::from_tensor(&draw(&[d], 1.0)).unwrap();
+            let r = draw(&shape, 1.0);
+            type Op = Box<dyn Fn(&[Tensor]) -> Result<Tensor>>;
+            let pairs: [(&str, Vec<Var>, Op, Op); 4] = [
+                (
+                    "layer norm",
+                    vec![x.clone(), w.clone(), b.clone()],
+                    Box::new(|t| fused::layer_norm(&t[0], &t[1], &t[2], 1e-5)),
+                    Box::new(|t| composed::layer_norm(&t[0], &t[1], &t[2], 1e-5)),
+                ),
+                (
+                    "softmax",
+                    vec![x.clone()],
+                    Box::new(|t| fused::softmax(&t[0], 0.3)),
+                    Box::new(|t| composed::softmax(&(&t[0] * 0.3)?)),
+                ),
+                (
+                    "gelu",
+                    vec![x.clone()],
+                    Box::new(|t| fused::gelu(&t[0])),
+                    Box::new(|t| t[0].gelu_erf()),
+                ),
+                (
+                    "leaky relu",
+                    vec![x.clone()],
+                    Box::new(|t| fused::leaky_relu(&t[0], 0.3)),
+                    Box::new(|t| composed::leaky_relu(&t[0], 0.3)),
+                ),
+            ];
+            for (name, inputs, fused_op, composed_op) in &pairs {
+                let (y, dy) = with_gradients(inputs, &r, fused_op.as_ref());
+                let (y0, dy0) = with_gradients(inputs, &r, composed_op.as_ref());
+                let e = relative_diff(&y, &y0);
+                assert!(e < tolerance, "{name} {dtype:?}: value off by {e:.1e}");
+                for (i, (g, g0)) in dy.iter().zip(&dy0).enumerate() {
+                    let e = relative_diff(g, g0);
+                    // candle's own GELU gradient rounds 1/√(2π) to 0.398942.
+                    let tolerance = if *name == "gelu" {
+                        tolerance.max(2e-6)
+                    } else {
+                        tolerance
+                    };
+                    assert!(
+                        e < tolerance,
+                        "{name} {dtype:?}: gradient {i} off by {e:.1e}"
+                    );
+                }
+            }
+            let x = Var::from_tensor(&draw(&signal, 1.0)).unwrap();
+            let out = taps.out_len(signal[1]);
+            let r = draw(&[signal[0] * out, signal[2] * taps.kernel], 1.0);
+            let (y, dy) = with_gradients(std::slice::from_ref(&x), &r, &|t| {
+                fused::im2col(&t[0], taps)
+            });
+            let (y0, dy0) = with_gradients(&[x], &r, &|t| composed::im2col(&t[0], taps));
+            assert_eq!(
+                relative_diff(&y, &y0),
+                0.0,
+                "im2col {dtype:?} copies values"
+            );
+            let e = relative_diff(&dy[0], &dy0[0]);
+            assert!(e < tolerance, "col2im {dtype:?}: off by {e:.1e}");
+        }
+    }
+
+    /// The kernels split rows over fixed chunks, so one thread and two give
+    /// the same bits, sums across rows included.
+    #[test]
+    fn fused_kernels_give_the_same_bits_on_one_thread_and_two() {
+        let mut rng = Rng::new(22);
+        let x = Var::from_tensor(
+            &random(&mut rng, &[16, 40, 512], 1.0)
+                .to_dtype(DType::F32)
+                .unwrap(),
+        )
+        .unwrap();
+        let w =
+            Var::from_tensor(&random(&mut rng, &[512], 1.0).to_dtype(DType::F32).unwrap()).unwrap();
+        let b =
+            Var::from_tensor(&random(&mut rng, &[512], 1.0).to_dtype(DType::F32).unwrap()).unwrap();
+        let r = random(&mut rng, &[16, 40, 512], 1.0)
+            .to_dtype(DType::F32)
+            .unwrap();
+        let run = |threads: usize| -> Vec<Vec<f32>> {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| {
+                let (y, grads) = with_gradients(&[x.clone(), w.clone(), b.clone()], &r, &|t| {
+                    gelu(&fused::softmax(
+                        &fused::layer_norm(&t[0], &t[1], &t[2], 1e-5)?,
+                        0.5,
+                    )?)
+                });
+                std::iter::once(y)
+                    .chain(grads)
+                    .map(|t| t.flatten_all().unwrap().to_vec1::<f32>().unwrap())
+                    .collect()
+            })
+        };
+        let one = run(1);
+        assert!(one == run(2), "the bits depend on the thread count");
+    }
+
     #[test]
     fn layer_norm_gradients_match_finite_differences() {
         let mut p = f64_params(1);
@@ -413,7 +620,7 @@ pub(crate) mod tests {
     fn softmax_matches_its_definition_and_attention_gradients_match_finite_differences() {
         let mut rng = Rng::new(3);
         let x = random(&mut rng, &[2, 5], 3.0);
-        let s = softmax(&x).unwrap().to_vec2::<f64>().unwrap();
+        let s = softmax(&x, 1.0).unwrap().to_vec2::<f64>().unwrap();
         for (row, probs) in x.to_vec2::<f64>().unwrap().iter().zip(&s) {
             let z: f64 = row.iter().map(|v| v.exp()).sum();
             for (v, p) in row.iter().zip(probs) {
@@ -469,8 +676,8 @@ pub(crate) mod tests {
         let mut p = f64_params(7);
         let conv = Conv1d::new(&mut p, "c", (3, 4), 5, 2, 3).unwrap();
         let mut rng = Rng::new(8);
-        let x = random(&mut rng, &[2, 3, 17], 1.0);
-        let y = conv.forward_channels_last(&x).unwrap(); // (2, 10, 4)
+        let x = random(&mut rng, &[2, 17, 3], 1.0);
+        let y = conv.forward(&x).unwrap(); // (2, 10, 4)
         assert_eq!(y.dims(), &[2, conv.out_len(17), 4]);
         let xv = x.to_vec3::<f64>().unwrap();
         let w = conv.w.to_vec2::<f64>().unwrap();
@@ -485,7 +692,7 @@ pub(crate) mod tests {
                         for k in 0..5 {
                             let at = (t * 2 + k) as isize - 3;
                             if (0..17).contains(&at) {
-                                sum += xv[n][c][at as usize] * w[c * 5 + k][o];
+                                sum += xv[n][at as usize][c] * w[c * 5 + k][o];
                             }
                         }
                     }
@@ -501,7 +708,7 @@ pub(crate) mod tests {
             ("b", var(&p, "c.b")),
         ];
         check_gradients(&vars, 12, &|| {
-            projection(&conv.forward_channels_last(xv.as_tensor())?, &r)
+            projection(&conv.forward(xv.as_tensor())?, &r)
         });
     }
 

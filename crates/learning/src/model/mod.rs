@@ -6,6 +6,7 @@
 pub mod config;
 pub mod data;
 pub mod diffusion;
+mod fused;
 pub mod layers;
 pub mod network;
 pub mod params;
