@@ -207,6 +207,7 @@ fn every_command_exits_2_on_a_bad_argument_and_1_on_a_bad_file() {
         ),
         (vec!["render", &parquet, "--out", x, "--size", "0"], "size"),
         (vec!["demo", "--limit", "max_batch"], "expected NAME=VALUE"),
+        (vec!["demo", "--threads", "0", "--out", x], "--threads"),
     ];
     for (args, needle) in &two {
         expect(args, 2, needle);

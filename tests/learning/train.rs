@@ -283,6 +283,30 @@ fn losses(dir: &Path) -> Vec<serde_json::Value> {
         .collect()
 }
 
+/// The products, the fused kernels and the optimiser split their work over
+/// threads without changing a bit: one thread and two train the same
+/// checkpoint, byte for byte.
+#[test]
+fn one_thread_and_two_train_the_same_checkpoint() {
+    let dir = tempfile::tempdir().unwrap();
+    let checkpoint_at = |threads: &str| {
+        let out = dir.path().join(format!("threads-{threads}"));
+        let outcome = tiny_run(&out, "4", &["--threads", threads]);
+        assert_eq!(outcome["step"], 4);
+        (
+            std::fs::read(out.join(checkpoint::FILE)).unwrap(),
+            losses(&out),
+        )
+    };
+    let (one, one_losses) = checkpoint_at("1");
+    let (two, two_losses) = checkpoint_at("2");
+    assert_eq!(
+        one_losses, two_losses,
+        "the losses depend on the thread count"
+    );
+    assert!(one == two, "the checkpoint depends on the thread count");
+}
+
 #[test]
 fn a_run_stopped_or_killed_and_resumed_ends_bit_identical_to_an_uninterrupted_one() {
     let dir = tempfile::tempdir().unwrap();
