@@ -90,21 +90,30 @@ fn rows_per_chunk(d: usize) -> usize {
 /// `f(first_row, rows)` over fixed chunks of whole rows of `d` elements
 /// of `out`, in parallel when there are at least two chunks.
 fn fill_rows<U: Send>(out: &mut [U], d: usize, f: impl Fn(usize, &mut [U]) + Sync) {
+    if out.is_empty() {
+        return;
+    }
     let rows = rows_per_chunk(d);
     let run = |(i, y): (usize, &mut [U])| f(i * rows, y);
     if out.len() < 2 * CHUNK {
-        out.chunks_mut(rows * d).enumerate().for_each(run);
+        out.chunks_mut(rows * d.max(1)).enumerate().for_each(run);
     } else {
-        out.par_chunks_mut(rows * d).enumerate().for_each(run);
+        out.par_chunks_mut(rows * d.max(1))
+            .enumerate()
+            .for_each(run);
     }
 }
 
+/// The length of the rows a kernel works on; a scalar or an empty last
+/// dimension has none.
 fn last_dim(l: &Layout) -> Result<usize> {
-    l.shape()
-        .dims()
-        .last()
-        .copied()
-        .ok_or_else(|| candle_core::Error::Msg("a scalar has no last dimension".into()))
+    match l.shape().dims().last() {
+        Some(&d) if d > 0 => Ok(d),
+        _ => bail!(
+            "a fused kernel got {:?}, which has no rows to work on",
+            l.shape()
+        ),
+    }
 }
 
 // ---------------------------------------------------------------- layer norm
@@ -531,6 +540,12 @@ impl CustomOp1 for Im2col {
         let (b, len, c) = l.shape().dims3()?;
         let taps = self.0;
         let k = taps.kernel;
+        if c == 0 || k == 0 || taps.stride == 0 {
+            bail!(
+                "im2col: {c} channels, kernel {k} and stride {}: each must be positive",
+                taps.stride
+            );
+        }
         if len + 2 * taps.padding < k {
             bail!(
                 "im2col: {len} samples with padding {} are shorter than the kernel {k}",
@@ -562,13 +577,12 @@ impl CustomOp1 for Im2col {
     }
 
     fn bwd(&self, x: &Tensor, _columns: &Tensor, g: &Tensor) -> Result<Option<Tensor>> {
-        let (_, len, _) = x.dims3()?;
-        let (b, _, c) = x.dims3()?;
+        let (batch, len, channels) = x.dims3()?;
         let dx = g.contiguous()?.apply_op1_no_bwd(&Col2im {
             taps: self.0,
-            batch: b,
+            batch,
             len,
-            channels: c,
+            channels,
         })?;
         Ok(Some(dx))
     }
