@@ -1,7 +1,7 @@
 //! Fused CPU kernels, each with its own backward kernel, for the layers that
-//! candle would otherwise compose from many passes over memory: layer norm,
-//! softmax (with the attention's scale folded in), GELU, leaky ReLU and the
-//! convolution's im2col.
+//! candle would otherwise compose from many passes over memory: a linear
+//! layer's bias, layer norm, softmax (with the attention's scale folded in),
+//! GELU, leaky ReLU and the convolution's im2col.
 //!
 //! Each is a candle custom op. Its `bwd` runs a second custom op, so autograd
 //! records one node per layer where the composed version recorded up to
@@ -113,6 +113,101 @@ fn last_dim(l: &Layout) -> Result<usize> {
             "a fused kernel got {:?}, which has no rows to work on",
             l.shape()
         ),
+    }
+}
+
+// ---------------------------------------------------------------------- bias
+
+/// y + b, with b added to every row of y's last dimension. candle records a
+/// broadcast and an add, and sums the bias gradient down a column with a
+/// strided walk; here the backward adds whole rows.
+pub fn add_bias(y: &Tensor, b: &Tensor) -> Result<Tensor> {
+    y.contiguous()?.apply_op2(b, AddBias)
+}
+
+struct AddBias;
+
+impl CustomOp2 for AddBias {
+    fn name(&self) -> &'static str {
+        "fused-add-bias"
+    }
+
+    fn cpu_fwd(
+        &self,
+        s1: &CpuStorage,
+        l1: &Layout,
+        s2: &CpuStorage,
+        l2: &Layout,
+    ) -> Result<(CpuStorage, Shape)> {
+        let d = last_dim(l1)?;
+        if l2.shape().elem_count() != d {
+            bail!("add bias: a bias of {:?} for rows of {d}", l2.shape());
+        }
+        let out = float_dispatch!(s1, self.name(), T => {
+            let y: &[T] = elements(s1, l1, self.name())?;
+            let b: &[T] = elements(s2, l2, self.name())?;
+            let mut out = vec![T::from_f64(0.0); y.len()];
+            fill_rows(&mut out, d, |first, out| {
+                let y = &y[first * d..first * d + out.len()];
+                for (y, out) in y.chunks(d).zip(out.chunks_mut(d)) {
+                    for i in 0..d {
+                        out[i] = y[i] + b[i];
+                    }
+                }
+            });
+            out
+        });
+        Ok((out, l1.shape().clone()))
+    }
+
+    fn bwd(
+        &self,
+        _y: &Tensor,
+        b: &Tensor,
+        _out: &Tensor,
+        g: &Tensor,
+    ) -> Result<(Option<Tensor>, Option<Tensor>)> {
+        let db = g.contiguous()?.apply_op1_no_bwd(&ColumnSums)?;
+        Ok((Some(g.clone()), Some(db.reshape(b.shape())?)))
+    }
+}
+
+/// Σ over rows of a (…, d) tensor: (d).
+struct ColumnSums;
+
+impl CustomOp1 for ColumnSums {
+    fn name(&self) -> &'static str {
+        "fused-column-sums"
+    }
+
+    fn cpu_fwd(&self, s: &CpuStorage, l: &Layout) -> Result<(CpuStorage, Shape)> {
+        let d = last_dim(l)?;
+        let sums = float_dispatch!(s, self.name(), T => {
+            let g: &[T] = elements(s, l, self.name())?;
+            let chunk = rows_per_chunk(d) * d;
+            let partial = |rows: &[T]| {
+                let mut sums = vec![T::from_f64(0.0); d];
+                for row in rows.chunks(d) {
+                    for (s, &v) in sums.iter_mut().zip(row) {
+                        *s += v;
+                    }
+                }
+                sums
+            };
+            let partials: Vec<Vec<T>> = if g.len() < 2 * CHUNK {
+                g.chunks(chunk).map(partial).collect()
+            } else {
+                g.par_chunks(chunk).map(partial).collect()
+            };
+            let mut sums = vec![T::from_f64(0.0); d];
+            for p in partials {
+                for (s, v) in sums.iter_mut().zip(p) {
+                    *s += v;
+                }
+            }
+            sums
+        });
+        Ok((sums, Shape::from(d)))
     }
 }
 

@@ -7,8 +7,8 @@
 //! is missing or wrong on the CPU: fused
 //! layer norm and `softmax_last_dim` cut the graph, `conv1d`'s kernel
 //! gradient is wrong, and `Linear` on a transposed 3-D input returns
-//! garbage. So on the CPU layer norm, softmax, GELU, leaky ReLU and the
-//! convolution's im2col are our own kernels with their backward passes
+//! garbage. So on the CPU the bias add, layer norm, softmax, GELU, leaky ReLU
+//! and the convolution's im2col are our own kernels with their backward passes
 //! ([`super::fused`]); on other devices they are composed from candle
 //! operations ([`composed`]). Every matrix product runs on a contiguous
 //! 2-D or 4-D operand. Each block's gradients are checked against finite
@@ -42,10 +42,8 @@ impl Linear {
         let rows: usize = lead.iter().product();
         // reshape copies a non-contiguous input, so the product never sees
         // the transposed strides candle's matmul mishandles.
-        let y = x
-            .reshape((rows, d_in[0]))?
-            .matmul(&self.w)?
-            .broadcast_add(&self.b)?;
+        let y = x.reshape((rows, d_in[0]))?.matmul(&self.w)?;
+        let y = add_bias(&y, &self.b)?;
         let mut out = lead.to_vec();
         out.push(self.w.dim(1)?);
         y.reshape(out)
@@ -76,6 +74,15 @@ impl LayerNorm {
         } else {
             composed::layer_norm(x, &self.w, &self.b, LAYER_NORM_EPS)
         }
+    }
+}
+
+/// y + b, with b added to each row of y's last dimension.
+fn add_bias(y: &Tensor, b: &Tensor) -> Result<Tensor> {
+    if y.device().is_cpu() {
+        fused::add_bias(y, b)
+    } else {
+        y.broadcast_add(b)
     }
 }
 
@@ -268,11 +275,9 @@ impl Conv1d {
         } else {
             composed::im2col(x, self.taps)?
         };
-        columns.matmul(&self.w)?.broadcast_add(&self.b)?.reshape((
-            b,
-            self.out_len(l),
-            self.w.dim(1)?,
-        ))
+        let y = columns.matmul(&self.w)?;
+        let y = add_bias(&y, &self.b)?;
+        y.reshape((b, self.out_len(l), self.w.dim(1)?))
     }
 }
 
@@ -485,7 +490,13 @@ pub(crate) mod tests {
             let b = Var::from_tensor(&draw(&[d], 1.0)).unwrap();
             let r = draw(&shape, 1.0);
             type Op = Box<dyn Fn(&[Tensor]) -> Result<Tensor>>;
-            let pairs: [(&str, Vec<Var>, Op, Op); 4] = [
+            let pairs: [(&str, Vec<Var>, Op, Op); 5] = [
+                (
+                    "bias",
+                    vec![x.clone(), b.clone()],
+                    Box::new(|t| fused::add_bias(&t[0], &t[1])),
+                    Box::new(|t| t[0].broadcast_add(&t[1])),
+                ),
                 (
                     "layer norm",
                     vec![x.clone(), w.clone(), b.clone()],
