@@ -104,6 +104,16 @@ fn fill_rows<U: Send>(out: &mut [U], d: usize, f: impl Fn(usize, &mut [U]) + Syn
     }
 }
 
+/// Adds the chunks' partial sums into `sums`, chunk after chunk: the same
+/// order, so the same bits, whatever thread computed each.
+fn add_in_order<T: Real>(sums: &mut [T], partials: Vec<Vec<T>>) {
+    for partial in partials {
+        for (s, v) in sums.iter_mut().zip(partial) {
+            *s += v;
+        }
+    }
+}
+
 /// The length of the rows a kernel works on; a scalar or an empty last
 /// dimension has none.
 fn last_dim(l: &Layout) -> Result<usize> {
@@ -200,11 +210,7 @@ impl CustomOp1 for ColumnSums {
                 g.par_chunks(chunk).map(partial).collect()
             };
             let mut sums = vec![T::from_f64(0.0); d];
-            for p in partials {
-                for (s, v) in sums.iter_mut().zip(p) {
-                    *s += v;
-                }
-            }
+            add_in_order(&mut sums, partials);
             sums
         });
         Ok((sums, Shape::from(d)))
@@ -292,11 +298,7 @@ impl LayerNorm {
                 .collect()
         };
         debug_assert_eq!(partials.len(), rows.div_ceil(chunk / d));
-        for p in partials {
-            for (s, v) in sums.iter_mut().zip(p) {
-                *s += v;
-            }
-        }
+        add_in_order(sums, partials);
         out
     }
 }
