@@ -16,11 +16,12 @@ import re
 import subprocess
 import sys
 
+CORES = str(os.cpu_count() or 1)
 SETTINGS = {
     # candle 0.11's default: rayon for the products plus its own spinning pool.
-    "two pools": {"CANDLE_NUM_THREADS": "2", "RAYON_NUM_THREADS": "2"},
+    "two pools": {"CANDLE_NUM_THREADS": CORES, "RAYON_NUM_THREADS": CORES},
     # gestadapt's default: one rayon pool of one thread per core.
-    "one pool": {"RAYON_NUM_THREADS": "2"},
+    "one pool": {"RAYON_NUM_THREADS": CORES},
     # --threads 1 (each of two runs on its own core).
     "--threads 1": {"RAYON_NUM_THREADS": "1"},
 }
@@ -67,6 +68,8 @@ def main():
     for kind, binary in (("train", args.train), ("sample", args.sample)):
         if args.only and kind != args.only:
             continue
+        if binary is None:
+            ap.error(f"--{kind} BIN is needed (or --only the other bench)")
         for name, env in SETTINGS.items():
             quiet = run(kind, binary, args.preset, args.repeats, env, None)[0]
             busy = run(kind, binary, args.preset, args.repeats, env, "busy loop")[0]

@@ -4,8 +4,9 @@
 //! operations on a second pool of its own whose idle workers spin (up to
 //! 25,000 rounds) before they sleep, while the main thread waits for them
 //! without sleeping at all. Two pools on the same cores made the workers of
-//! one spin while the other computed, and two runs sharing a machine each
-//! took four times their quiet time. So the model uses one pool: rayon's,
+//! one spin while the other computed, and two trainings sharing a 2-core
+//! machine each took 2.4 to 3.6 times their quiet time (1.0 to 1.8 with one
+//! pool; docs/benchmarks.md#threads-on-a-shared-machine). So the model uses one pool: rayon's,
 //! sized here, which runs the products and the fused kernels
 //! (`model::fused`); candle's own pool is turned off (`CANDLE_NUM_THREADS=1`,
 //! unless the user set it), and what elementwise work candle still does
