@@ -136,6 +136,28 @@ fn shards_are_byte_identical_across_thread_counts_runs_and_parts() {
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         assert!(part.join("part.json").is_file() && !part.join("build.json").exists());
     }
+    // A spill whose record did not reach the disk (spills are not synced)
+    // is rebuilt on a rerun, not reused; the others are.
+    let spill = std::fs::read_dir(parts[0].join("spill"))
+        .unwrap()
+        .flatten()
+        .map(|e| e.path())
+        .find(|p| p.extension().is_some_and(|x| x == "spill"))
+        .unwrap();
+    let mut bytes = std::fs::read(&spill).unwrap();
+    let spills = std::fs::read_dir(parts[0].join("spill")).unwrap().count() as u64;
+    bytes[1000] ^= 0x40;
+    std::fs::write(&spill, &bytes).unwrap();
+    let o = run_build(
+        &scans,
+        &split,
+        &model,
+        &parts[0],
+        &["--part", "1/2", "--json"],
+    );
+    let summary = json(&o);
+    assert_eq!(summary["built"], 1, "{summary}");
+    assert_eq!(summary["reused"].as_u64(), Some(spills - 1), "{summary}");
     let merged = dir.path().join("merged");
     let o = gestadapt(&[
         "-q",

@@ -229,6 +229,26 @@ pub fn load_16k(path: &Path) -> Result<Audio, AudioError> {
 /// sine is -3 dBFS). Call it with [`VOICED_FRAME_MS`] and
 /// [`VOICED_THRESHOLD_DBFS`] unless a spec says otherwise.
 pub fn voiced_fraction(audio_16k: &[f32], frame_ms: u32, threshold_dbfs: f32) -> f64 {
+    voiced_share(audio_16k, |&x| x, frame_ms, threshold_dbfs)
+}
+
+/// [`voiced_fraction`] of int16 samples read as s / 32768 (what a shard's
+/// audio decodes to), with the same bits as on the decoded floats.
+pub fn voiced_fraction_i16(audio_16k: &[i16], frame_ms: u32, threshold_dbfs: f32) -> f64 {
+    voiced_share(
+        audio_16k,
+        |&s| s as f32 / 32_768.0,
+        frame_ms,
+        threshold_dbfs,
+    )
+}
+
+fn voiced_share<T>(
+    audio_16k: &[T],
+    value: impl Fn(&T) -> f32,
+    frame_ms: u32,
+    threshold_dbfs: f32,
+) -> f64 {
     let frame_len = (DATASET_RATE_HZ as usize * frame_ms as usize / 1000).max(1);
     let frames = audio_16k.len() / frame_len;
     if frames == 0 {
@@ -239,8 +259,14 @@ pub fn voiced_fraction(audio_16k: &[f32], frame_ms: u32, threshold_dbfs: f32) ->
     let voiced = audio_16k
         .chunks_exact(frame_len)
         .filter(|frame| {
-            let mean_square =
-                frame.iter().map(|&x| x as f64 * x as f64).sum::<f64>() / frame_len as f64;
+            let mean_square = frame
+                .iter()
+                .map(|s| {
+                    let x = value(s) as f64;
+                    x * x
+                })
+                .sum::<f64>()
+                / frame_len as f64;
             mean_square > threshold
         })
         .count();

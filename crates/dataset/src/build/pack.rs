@@ -3,11 +3,12 @@
 //! split holds that split's windows [k·R, (k+1)·R); its row groups are cut
 //! at fixed offsets and each is handed to the writer as one batch, so the
 //! bytes depend only on the windows and the config — not on how recordings
-//! were scheduled — and shards are written in parallel. Windows come from a
+//! were scheduled — and a shard's row groups are encoded in parallel. Windows come from a
 //! [`WindowSource`]: the build's spills, or windows made without native
 //! recordings (constructed test builds, the stats benchmark).
 
 use std::collections::HashMap;
+use std::ops::Range;
 use std::path::Path;
 
 use rayon::prelude::*;
@@ -17,7 +18,7 @@ use crate::checksum::file_sha256;
 use crate::shard::config::BuildConfig;
 use crate::shard::manifest::ShardEntry;
 use crate::shard::writer::Window;
-use crate::shard::writer::{batch, ParquetOut, RowLabels, ShardError};
+use crate::shard::writer::{batch, EncodedRowGroup, ParquetOut, RowLabels, ShardError};
 
 /// Windows [offset, offset + rows) of a recording (its report's
 /// `funnel.kept` windows, in start-frame order), from any thread.
@@ -89,13 +90,13 @@ pub fn pack(
         .map(|k| format!("shard-{k:05}.parquet"))
         .collect();
     remove_stale(&split_dir, &names)?;
+    // One shard after another; the row groups of each are encoded in
+    // parallel.
     (0..count)
-        .into_par_iter()
         .map(|k| {
             let (start, end) = (k * per_shard, ((k + 1) * per_shard).min(total));
             let path = split_dir.join(&names[k as usize]);
-            let pieces = pieces(&spills, start, end);
-            write_shard(&path, split, k, &pieces, windows, config)?;
+            write_shard(&path, split, k, &spills, start..end, windows, config)?;
             let sha256 = file_sha256(&path).map_err(|source| ShardError::Io {
                 path: path.clone(),
                 source,
@@ -125,11 +126,15 @@ fn remove_stale(dir: &Path, keep: &[String]) -> Result<(), ShardError> {
     Ok(())
 }
 
+/// Writes the shard of rows `rows` (of `spills` concatenated): its row
+/// groups are read and encoded a wave at a time, one per thread, and
+/// appended in order, so memory holds one wave.
 fn write_shard(
     path: &Path,
     split: &str,
     index: u64,
-    pieces: &[Piece],
+    spills: &[Spilled],
+    rows: Range<u64>,
     windows: WindowSource,
     config: &BuildConfig,
 ) -> Result<(), ShardError> {
@@ -144,34 +149,50 @@ fn write_shard(
     ]);
     let mut out = ParquetOut::create(path, metadata, config.zstd_level)?;
     let schema = out.schema();
-    let group = config.row_group_rows as u64;
-    let mut pending: Vec<(&RowLabels, Window)> = Vec::with_capacity(group as usize);
-    for piece in pieces {
-        let mut at = piece.offset;
-        let end = piece.offset + piece.rows;
-        while at < end {
-            let take = (group - pending.len() as u64).min(end - at);
-            // A failed read names the shard being written and the recording.
-            let id = &piece.spill.report.id;
-            let invalid = |message: String| ShardError::Invalid {
-                path: path.to_path_buf(),
-                message: format!("the windows of {id}: {message}"),
-            };
-            let read = windows(piece.spill.report, at, take).map_err(|e| invalid(e.to_string()))?;
-            if read.len() as u64 != take {
-                let got = read.len();
-                return Err(invalid(format!("asked for {take} from {at}, got {got}")));
-            }
-            pending.extend(read.into_iter().map(|w| (&piece.spill.labels, w)));
-            at += take;
-            if pending.len() as u64 == group {
-                out.write_row_group(&batch(&schema, &pending))?;
-                pending.clear();
-            }
+    let groups: Vec<Range<u64>> = rows
+        .clone()
+        .step_by(config.row_group_rows)
+        .map(|from| from..(from + config.row_group_rows as u64).min(rows.end))
+        .collect();
+    for wave in groups.chunks(rayon::current_num_threads()) {
+        let first = out.next_index();
+        let encoder = out.encoder();
+        let encoded: Vec<Result<EncodedRowGroup, ShardError>> = wave
+            .par_iter()
+            .enumerate()
+            .map(|(k, group)| {
+                let rows = read_rows(path, &pieces(spills, group.start, group.end), windows)?;
+                encoder.encode(first + k, &batch(&schema, &rows))
+            })
+            .collect();
+        for group in encoded {
+            out.append(group?)?;
         }
     }
-    if !pending.is_empty() {
-        out.write_row_group(&batch(&schema, &pending))?;
-    }
     out.finish()
+}
+
+/// The windows of `pieces`, with their labels; a failed read names the
+/// shard being written and the recording.
+fn read_rows<'a>(
+    path: &Path,
+    pieces: &[Piece<'a>],
+    windows: WindowSource,
+) -> Result<Vec<(&'a RowLabels, Window)>, ShardError> {
+    let mut rows = Vec::new();
+    for piece in pieces {
+        let id = &piece.spill.report.id;
+        let invalid = |message: String| ShardError::Invalid {
+            path: path.to_path_buf(),
+            message: format!("the windows of {id}: {message}"),
+        };
+        let (at, take) = (piece.offset, piece.rows);
+        let read = windows(piece.spill.report, at, take).map_err(|e| invalid(e.to_string()))?;
+        if read.len() as u64 != take {
+            let got = read.len();
+            return Err(invalid(format!("asked for {take} from {at}, got {got}")));
+        }
+        rows.extend(read.into_iter().map(|w| (&piece.spill.labels, w)));
+    }
+    Ok(rows)
 }

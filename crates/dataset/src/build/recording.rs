@@ -116,6 +116,7 @@ pub fn build(
             && report.audio_sha256 == audio_sha256
             && report.stamp == stamp
             && report.split == job.split
+            && spill::records_intact(&path, report.funnel.kept)
         {
             return Ok((report, true));
         }

@@ -8,9 +8,11 @@
 //! merged into shards.
 //!
 //! Spills are not compressed or Parquet-encoded: each is written once and
-//! read once, and doing either cost a third of a build (measured). The build
-//! removes them once its shards and `build.json` are written; a part build
-//! keeps them for `merge`.
+//! read once, and doing either cost a third of a build (measured). Nor are
+//! they synced to disk, which cost an eighth of a build (measured): a spill
+//! that a crash left incomplete fails [`records_intact`] and is rebuilt. The
+//! build removes them once its shards and `build.json` are written; a part
+//! build keeps them for `merge`.
 
 use std::fs::File;
 use std::io::{self, BufWriter, Read, Seek, SeekFrom, Write};
@@ -41,10 +43,19 @@ pub struct SpillWriter {
     record: Vec<u8>,
 }
 
-fn put_f32s(record: &mut Vec<u8>, values: &[f32]) {
-    for v in values {
-        record.extend_from_slice(&v.to_le_bytes());
+/// Writes `values` little-endian from byte `at` of `record` on, and moves
+/// `at` past them.
+fn put<T: Copy, const N: usize>(
+    record: &mut [u8],
+    at: &mut usize,
+    values: &[T],
+    bytes: impl Fn(T) -> [u8; N],
+) {
+    let end = *at + N * values.len();
+    for (out, &v) in record[*at..end].chunks_exact_mut(N).zip(values) {
+        out.copy_from_slice(&bytes(v));
     }
+    *at = end;
 }
 
 impl SpillWriter {
@@ -55,30 +66,38 @@ impl SpillWriter {
             path: path.to_path_buf(),
             temp,
             out,
-            record: Vec::with_capacity(RECORD_BYTES),
+            record: vec![0; RECORD_BYTES],
         })
     }
 
     /// Appends one window's record.
     pub fn push(&mut self, w: &Window) -> io::Result<()> {
-        let r = &mut self.record;
-        r.clear();
-        r.extend_from_slice(&w.start_frame.to_le_bytes());
-        put_f32s(r, &w.motion);
-        put_f32s(r, &w.wrists);
-        put_f32s(r, &w.envelope);
-        put_f32s(r, &w.body_envelope);
-        for s in &w.audio {
-            r.extend_from_slice(&s.to_le_bytes());
+        let shapes = [
+            (w.motion.len(), STORED * FEATURE_DIM),
+            (w.wrists.len(), STORED * 6),
+            (w.audio.len(), AUDIO_SAMPLES),
+        ];
+        if let Some((got, want)) = shapes.into_iter().find(|(got, want)| got != want) {
+            return Err(io::Error::new(
+                io::ErrorKind::InvalidInput,
+                format!("a window of {got} values where a record holds {want}"),
+            ));
         }
-        debug_assert_eq!(r.len(), WINDOW_BYTES);
-        let crc = crc32fast::hash(r);
-        r.extend_from_slice(&crc.to_le_bytes());
+        let r = &mut self.record;
+        let mut at = 0;
+        put(r, &mut at, &[w.start_frame], u32::to_le_bytes);
+        for values in [&w.motion[..], &w.wrists, &w.envelope, &w.body_envelope] {
+            put(r, &mut at, values, f32::to_le_bytes);
+        }
+        put(r, &mut at, &w.audio, i16::to_le_bytes);
+        debug_assert_eq!(at, WINDOW_BYTES);
+        let crc = crc32fast::hash(&r[..WINDOW_BYTES]);
+        r[WINDOW_BYTES..].copy_from_slice(&crc.to_le_bytes());
         self.out.write_all(r)
     }
 
-    /// Writes the footer (`report`, its length, its CRC, the magic), syncs
-    /// and renames the file into place.
+    /// Writes the footer (`report`, its length, its CRC, the magic) and
+    /// renames the file into place (unsynced: see the module doc).
     pub fn finish(mut self, report: &str) -> io::Result<()> {
         self.out.write_all(report.as_bytes())?;
         self.out.write_all(&(report.len() as u64).to_le_bytes())?;
@@ -87,7 +106,6 @@ impl SpillWriter {
         self.out.write_all(MAGIC)?;
         self.out.flush()?;
         drop(self.out);
-        self.temp.as_file().sync_all()?;
         self.temp.persist(&self.path).map_err(|e| e.error)?;
         Ok(())
     }
@@ -122,6 +140,23 @@ pub fn read_footer(path: &Path) -> Option<String> {
         return None;
     }
     String::from_utf8(text).ok()
+}
+
+/// Whether the finished spill at `path` holds `rows` records, each matching
+/// its CRC: what a spill must pass to be reused, since a crash can leave a
+/// renamed spill whose records never reached the disk.
+pub fn records_intact(path: &Path, rows: u64) -> bool {
+    let Ok(file) = File::open(path) else {
+        return false;
+    };
+    let mut file = io::BufReader::with_capacity(1 << 20, file);
+    let mut record = vec![0u8; RECORD_BYTES];
+    (0..rows).all(|_| {
+        file.read_exact(&mut record).is_ok() && {
+            let (window, crc) = record.split_at(WINDOW_BYTES);
+            crc32fast::hash(window).to_le_bytes() == crc
+        }
+    })
 }
 
 fn take_f32s(bytes: &[u8], count: usize, at: &mut usize) -> Vec<f32> {
@@ -213,6 +248,8 @@ mod tests {
         assert!(read_footer(&path).is_none(), "nothing there before finish");
         out.finish("{\"id\":\"x\"}").unwrap();
         assert_eq!(read_footer(&path).as_deref(), Some("{\"id\":\"x\"}"));
+        assert!(records_intact(&path, 5));
+        assert!(!records_intact(&path, 6), "a record short");
         assert_eq!(
             read_windows(&path, 1, 3).unwrap(),
             (1..4).map(window).collect::<Vec<_>>()
@@ -239,6 +276,8 @@ mod tests {
             read_windows(&path, 3, 2).unwrap(),
             vec![window(3), window(4)]
         );
+        assert!(!records_intact(&path, 5), "a corrupt record");
+        assert!(records_intact(&path, 2), "the two records before it");
         let mut corrupt = bytes.clone();
         corrupt[5 * RECORD_BYTES + 3] ^= 0x01;
         std::fs::write(&path, &corrupt).unwrap();

@@ -10,7 +10,7 @@ use crate::features::{self, Joints, FEATURE_DIM};
 use crate::shard::config::BuildConfig;
 use crate::shard::manifest::{DropReason, Funnel};
 use crate::shard::writer::Window;
-use crate::shard::{audio_slice, audio_start, AUDIO_SAMPLES, HISTORY, SPAN, STORED};
+use crate::shard::{audio_start, AUDIO_SAMPLES, HISTORY, SPAN, STORED};
 use crate::skeleton::{ARM_LENGTH_M, JOINT_COUNT, LEFT_WRIST, RIGHT_WRIST, SPINE3};
 use crate::unify::facing_yaw_rad;
 
@@ -74,10 +74,12 @@ pub fn cut(
     mut keep: impl FnMut(Window),
 ) -> Funnel {
     let mut funnel = Funnel::default();
+    // Rounded to int16 once: the windows overlap, and each stores a slice.
+    let audio = gestadapt_formats::wav::to_i16(audio_16k);
     let mut start = 0;
     while start + STORED <= timeline.len() {
         funnel.candidates += 1;
-        match window(timeline, audio_16k, start, config) {
+        match window(timeline, &audio, start, config) {
             Ok(w) => {
                 funnel.kept += 1;
                 keep(w);
@@ -89,10 +91,11 @@ pub fn cut(
     funnel
 }
 
-/// The candidate starting at `start`, or the first filter that drops it.
+/// The candidate starting at `start`, or the first filter that drops it;
+/// `audio` is the recording's, int16.
 fn window(
     timeline: &[Option<Joints>],
-    audio_16k: &[f32],
+    audio: &[i16],
     start: usize,
     config: &BuildConfig,
 ) -> Result<Window, DropReason> {
@@ -100,7 +103,8 @@ fn window(
         return Err(DropReason::NoExtension);
     }
     // No zero-padded speech: the window's audio must lie inside the track.
-    if audio_start(start as i64) + AUDIO_SAMPLES as i64 > audio_16k.len() as i64 {
+    let first_sample = audio_start(start as i64) as usize;
+    if first_sample + AUDIO_SAMPLES > audio.len() {
         return Err(DropReason::AudioEnded);
     }
     let frames: Vec<Joints> = timeline[start..start + SPAN]
@@ -140,10 +144,10 @@ fn window(
         return Err(DropReason::Stationary);
     }
 
-    let audio = audio_slice(audio_16k, start as i64);
-    let samples: Vec<f32> = audio.iter().map(|&s| s as f32 / 32_768.0).collect();
-    let voiced = crate::audio::voiced_fraction(
-        &samples,
+    // What `audio_slice` gives, as the audio lies inside the track.
+    let audio = &audio[first_sample..first_sample + AUDIO_SAMPLES];
+    let voiced = crate::audio::voiced_fraction_i16(
+        audio,
         crate::audio::VOICED_FRAME_MS,
         config.voiced_threshold_dbfs,
     );
@@ -173,7 +177,7 @@ fn window(
             .collect(),
         envelope: to_arm_lengths(&envelope),
         body_envelope: to_arm_lengths(&body),
-        audio,
+        audio: audio.to_vec(),
     })
 }
 

@@ -16,9 +16,11 @@ use arrow::array::{
     ArrayRef, FixedSizeListArray, Float32Array, Int16Array, Int32Array, RecordBatch, StringArray,
 };
 use arrow::datatypes::{DataType, Field, Schema, SchemaRef};
+use parquet::arrow::arrow_writer::{compute_leaves, ArrowColumnChunk, ArrowRowGroupWriterFactory};
 use parquet::arrow::ArrowWriter;
 use parquet::basic::{Compression, ZstdLevel};
 use parquet::file::properties::{EnabledStatistics, WriterProperties};
+use parquet::file::writer::SerializedFileWriter;
 use parquet::schema::types::ColumnPath;
 use tempfile::NamedTempFile;
 
@@ -160,16 +162,30 @@ pub fn batch(schema: &SchemaRef, rows: &[(&RowLabels, Window)]) -> RecordBatch {
 /// A Parquet file being written under a temporary name beside its target;
 /// [`ParquetOut::finish`] renames it into place. Dropped unfinished, the
 /// temporary file is removed.
+///
+/// Row groups are encoded apart from the file ([`RowGroupEncoder`], on any
+/// thread) and appended in order: a row group's bytes depend only on its
+/// batch, so the file is the same whichever threads encoded it.
 pub struct ParquetOut {
     path: PathBuf,
     temp: NamedTempFile,
-    schema: SchemaRef,
-    writer: ArrowWriter<File>,
+    writer: SerializedFileWriter<File>,
+    encoder: RowGroupEncoder,
 }
+
+/// Encodes record batches into row groups of one [`ParquetOut`].
+pub struct RowGroupEncoder {
+    path: PathBuf,
+    schema: SchemaRef,
+    factory: ArrowRowGroupWriterFactory,
+}
+
+/// A row group's encoded column chunks, ready to append.
+pub struct EncodedRowGroup(Vec<ArrowColumnChunk>);
 
 impl ParquetOut {
     /// Starts `path` with the shard schema plus `metadata`, compressed with
-    /// zstd at `level`, one row group per written batch.
+    /// zstd at `level`.
     pub fn create(
         path: &Path,
         metadata: HashMap<String, String>,
@@ -200,35 +216,59 @@ impl ParquetOut {
         let temp = gestadapt_formats::atomic::temp_beside(path).map_err(io)?;
         let file = temp.as_file().try_clone().map_err(io)?;
         let schema = Arc::new(schema);
-        let writer = ArrowWriter::try_new(file, schema.clone(), Some(props))
+        // The Arrow writer puts the Arrow schema in the footer; its lower
+        // half writes the row groups that `RowGroupEncoder` encodes.
+        let (writer, factory) = ArrowWriter::try_new(file, schema.clone(), Some(props))
+            .and_then(ArrowWriter::into_serialized_writer)
             .map_err(|source| parquet_error(path, source))?;
         Ok(ParquetOut {
             path: path.to_path_buf(),
             temp,
-            schema,
             writer,
+            encoder: RowGroupEncoder {
+                path: path.to_path_buf(),
+                schema,
+                factory,
+            },
         })
     }
 
     pub fn schema(&self) -> SchemaRef {
-        self.schema.clone()
+        self.encoder.schema.clone()
     }
 
-    /// Adds a key-value pair to the file's footer metadata.
-    pub fn set_metadata(&mut self, key: &str, value: String) {
-        self.writer
-            .append_key_value_metadata(parquet::file::metadata::KeyValue::new(
-                key.to_string(),
-                value,
-            ));
+    /// What encodes this file's row groups (shared across threads).
+    pub fn encoder(&self) -> &RowGroupEncoder {
+        &self.encoder
     }
 
-    /// Writes `batch` as one row group.
+    /// The index the next appended row group gets.
+    pub fn next_index(&self) -> usize {
+        self.writer.flushed_row_groups().len()
+    }
+
+    /// Writes `batch` as the next row group.
     pub fn write_row_group(&mut self, batch: &RecordBatch) -> Result<(), ShardError> {
-        self.writer
-            .write(batch)
-            .and_then(|()| self.writer.flush())
-            .map_err(|source| parquet_error(&self.path, source))
+        let group = self.encoder.encode(self.next_index(), batch)?;
+        self.append(group)
+    }
+
+    /// Appends a row group encoded for index [`ParquetOut::next_index`].
+    pub fn append(&mut self, group: EncodedRowGroup) -> Result<(), ShardError> {
+        let path = &self.path;
+        let mut row_group = self
+            .writer
+            .next_row_group()
+            .map_err(|source| parquet_error(path, source))?;
+        for chunk in group.0 {
+            chunk
+                .append_to_row_group(&mut row_group)
+                .map_err(|source| parquet_error(path, source))?;
+        }
+        row_group
+            .close()
+            .map_err(|source| parquet_error(path, source))?;
+        Ok(())
     }
 
     /// Closes the file, syncs it and renames it into place.
@@ -244,6 +284,43 @@ impl ParquetOut {
         self.temp.as_file().sync_all().map_err(io)?;
         self.temp.persist(&path).map_err(|e| io(e.error))?;
         Ok(())
+    }
+}
+
+impl RowGroupEncoder {
+    /// Encodes `batch` (of the file's schema) as row group `index`, as the
+    /// Arrow writer would.
+    pub fn encode(&self, index: usize, batch: &RecordBatch) -> Result<EncodedRowGroup, ShardError> {
+        let error = |source| parquet_error(&self.path, source);
+        let mut writers = self.factory.create_column_writers(index).map_err(error)?;
+        // Every column of the shard schema is one Parquet leaf.
+        if writers.len() != batch.num_columns() {
+            return Err(ShardError::Invalid {
+                path: self.path.clone(),
+                message: format!(
+                    "a batch of {} columns for {} leaves",
+                    batch.num_columns(),
+                    writers.len()
+                ),
+            });
+        }
+        for ((field, column), writer) in self
+            .schema
+            .fields()
+            .iter()
+            .zip(batch.columns())
+            .zip(&mut writers)
+        {
+            for leaf in compute_leaves(field, column).map_err(error)? {
+                writer.write(&leaf).map_err(error)?;
+            }
+        }
+        let chunks = writers
+            .into_iter()
+            .map(|w| w.close())
+            .collect::<Result<_, _>>()
+            .map_err(error)?;
+        Ok(EncodedRowGroup(chunks))
     }
 }
 
