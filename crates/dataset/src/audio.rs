@@ -229,25 +229,29 @@ pub fn load_16k(path: &Path) -> Result<Audio, AudioError> {
 /// sine is -3 dBFS). Call it with [`VOICED_FRAME_MS`] and
 /// [`VOICED_THRESHOLD_DBFS`] unless a spec says otherwise.
 pub fn voiced_fraction(audio_16k: &[f32], frame_ms: u32, threshold_dbfs: f32) -> f64 {
-    voiced_share(audio_16k, |&x| x, frame_ms, threshold_dbfs)
+    voiced_share(audio_16k, frame_ms, threshold_dbfs, |frame| {
+        frame.iter().map(|&x| x as f64 * x as f64).sum()
+    })
 }
 
 /// [`voiced_fraction`] of int16 samples read as s / 32768 (what a shard's
-/// audio decodes to), with the same bits as on the decoded floats.
+/// audio decodes to), with the same bits as on the decoded floats: there
+/// each square is s²·2⁻³⁰ and a frame's sum stays under 2⁵³·2⁻³⁰, so the
+/// float sum is exact and equals the integer sum of s², scaled.
 pub fn voiced_fraction_i16(audio_16k: &[i16], frame_ms: u32, threshold_dbfs: f32) -> f64 {
-    voiced_share(
-        audio_16k,
-        |&s| s as f32 / 32_768.0,
-        frame_ms,
-        threshold_dbfs,
-    )
+    voiced_share(audio_16k, frame_ms, threshold_dbfs, |frame| {
+        let sum: i64 = frame.iter().map(|&s| i64::from(s as i32 * s as i32)).sum();
+        sum as f64 / (1u64 << 30) as f64
+    })
 }
 
+/// The share of whole frames whose sum of squares (`energy`) over the
+/// frame length passes the threshold.
 fn voiced_share<T>(
     audio_16k: &[T],
-    value: impl Fn(&T) -> f32,
     frame_ms: u32,
     threshold_dbfs: f32,
+    energy: impl Fn(&[T]) -> f64,
 ) -> f64 {
     let frame_len = (DATASET_RATE_HZ as usize * frame_ms as usize / 1000).max(1);
     let frames = audio_16k.len() / frame_len;
@@ -258,17 +262,7 @@ fn voiced_share<T>(
     let threshold = 10f64.powf(threshold_dbfs as f64 / 10.0);
     let voiced = audio_16k
         .chunks_exact(frame_len)
-        .filter(|frame| {
-            let mean_square = frame
-                .iter()
-                .map(|s| {
-                    let x = value(s) as f64;
-                    x * x
-                })
-                .sum::<f64>()
-                / frame_len as f64;
-            mean_square > threshold
-        })
+        .filter(|frame| energy(frame) / frame_len as f64 > threshold)
         .count();
     voiced as f64 / frames as f64
 }
@@ -680,5 +674,35 @@ mod tests {
             voiced_fraction(&[], VOICED_FRAME_MS, VOICED_THRESHOLD_DBFS),
             0.0
         );
+    }
+
+    #[test]
+    fn voiced_fraction_of_int16_is_that_of_the_decoded_floats() {
+        // Frames from silent to full scale (both extremes of int16 too), and
+        // thresholds every 0.01 dB, many within rounding of a frame's level.
+        let mut state = 0x2545_f491_u32;
+        let samples: Vec<i16> = (0..200 * 320)
+            .map(|i| {
+                state ^= state << 13;
+                state ^= state >> 17;
+                state ^= state << 5;
+                let amplitude = 1 << (i / 320 % 16);
+                match i % 997 {
+                    0 => i16::MIN,
+                    1 => i16::MAX,
+                    _ => ((state as i32 % amplitude) as i16),
+                }
+            })
+            .collect();
+        let decoded: Vec<f32> = samples.iter().map(|&s| s as f32 / 32_768.0).collect();
+        for step in 0..=9_000 {
+            let threshold = -90.0 + step as f32 * 0.01;
+            assert_eq!(
+                voiced_fraction_i16(&samples, VOICED_FRAME_MS, threshold),
+                voiced_fraction(&decoded, VOICED_FRAME_MS, threshold),
+                "{threshold} dBFS"
+            );
+        }
+        assert!(voiced_fraction(&decoded, VOICED_FRAME_MS, -40.0) > 0.3);
     }
 }

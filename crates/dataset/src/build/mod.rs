@@ -433,13 +433,15 @@ pub fn build(
         }
     }
     // Largest recordings first, so no thread is left with a big one at the
-    // end; the results go back into id order below.
+    // end: the threads take them from one queue in that order (a split
+    // range would hand the second thread the small half first). The results
+    // go back into id order below.
     let mut order: Vec<usize> = (0..chosen.len()).collect();
     order.sort_by_key(|&i| std::cmp::Reverse(chosen[i].0.motion_bytes.unwrap_or(0)));
     let mut results: Vec<(usize, RecordingResult)> = on_pool(options.jobs, || {
         order
-            .par_iter()
-            .with_max_len(1)
+            .iter()
+            .par_bridge()
             .map(|&i| {
                 let (row, side) = chosen[i];
                 let spec = &plan.specs[&row.corpus];

@@ -14,11 +14,10 @@ use std::path::Path;
 use rayon::prelude::*;
 
 use crate::build::recording::RecordingReport;
-use crate::checksum::file_sha256;
 use crate::shard::config::BuildConfig;
 use crate::shard::manifest::ShardEntry;
 use crate::shard::writer::Window;
-use crate::shard::writer::{batch, EncodedRowGroup, ParquetOut, RowLabels, ShardError};
+use crate::shard::writer::{EncodedRowGroup, ParquetOut, RowLabels, ShardError, Written};
 
 /// Windows [offset, offset + rows) of a recording (its report's
 /// `funnel.kept` windows, in start-frame order), from any thread.
@@ -91,23 +90,32 @@ pub fn pack(
         .collect();
     remove_stale(&split_dir, &names)?;
     // One shard after another; the row groups of each are encoded in
-    // parallel.
-    (0..count)
-        .map(|k| {
-            let (start, end) = (k * per_shard, ((k + 1) * per_shard).min(total));
-            let path = split_dir.join(&names[k as usize]);
-            write_shard(&path, split, k, &spills, start..end, windows, config)?;
-            let sha256 = file_sha256(&path).map_err(|source| ShardError::Io {
-                path: path.clone(),
-                source,
-            })?;
-            Ok(ShardEntry {
-                path: format!("{split}/{}", names[k as usize]),
-                rows: end - start,
-                sha256,
-            })
-        })
-        .collect()
+    // parallel, and each shard is synced while the next is encoded.
+    let mut shards = Vec::with_capacity(count as usize);
+    let mut land = |(entry, written): (ShardEntry, Written)| -> Result<(), ShardError> {
+        let sha256 = written.persist()?;
+        shards.push(ShardEntry { sha256, ..entry });
+        Ok(())
+    };
+    let mut syncing = None;
+    for k in 0..count {
+        let (start, end) = (k * per_shard, ((k + 1) * per_shard).min(total));
+        let name = &names[k as usize];
+        let path = split_dir.join(name);
+        let written = write_shard(&path, split, k, &spills, start..end, windows, config)?;
+        let entry = ShardEntry {
+            path: format!("{split}/{name}"),
+            rows: end - start,
+            sha256: String::new(),
+        };
+        if let Some(previous) = syncing.replace((entry, written)) {
+            land(previous)?;
+        }
+    }
+    if let Some(last) = syncing {
+        land(last)?;
+    }
+    Ok(shards)
 }
 
 /// Removes `shard-*.parquet` files that are not in `keep`.
@@ -137,7 +145,7 @@ fn write_shard(
     rows: Range<u64>,
     windows: WindowSource,
     config: &BuildConfig,
-) -> Result<(), ShardError> {
+) -> Result<Written, ShardError> {
     let metadata = HashMap::from([
         ("split".to_string(), split.to_string()),
         ("shard".to_string(), index.to_string()),
@@ -148,7 +156,6 @@ fn write_shard(
         ("build_config_sha256".to_string(), config.sha256()),
     ]);
     let mut out = ParquetOut::create(path, metadata, config.zstd_level)?;
-    let schema = out.schema();
     let groups: Vec<Range<u64>> = rows
         .clone()
         .step_by(config.row_group_rows)
@@ -162,7 +169,7 @@ fn write_shard(
             .enumerate()
             .map(|(k, group)| {
                 let rows = read_rows(path, &pieces(spills, group.start, group.end), windows)?;
-                encoder.encode(first + k, &batch(&schema, &rows))
+                encoder.encode(first + k, &rows)
             })
             .collect();
         for group in encoded {

@@ -11,19 +11,23 @@ use std::collections::HashMap;
 use std::fs::File;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
+use std::thread::JoinHandle;
 
-use arrow::array::{
-    ArrayRef, FixedSizeListArray, Float32Array, Int16Array, Int32Array, RecordBatch, StringArray,
-};
+use arrow::array::{ArrayRef, Int32Array, RecordBatch, StringArray};
 use arrow::datatypes::{DataType, Field, Schema, SchemaRef};
+use bytes::Bytes;
 use parquet::arrow::arrow_writer::{compute_leaves, ArrowColumnChunk, ArrowRowGroupWriterFactory};
 use parquet::arrow::ArrowWriter;
 use parquet::basic::{Compression, ZstdLevel};
-use parquet::file::properties::{EnabledStatistics, WriterProperties};
-use parquet::file::writer::SerializedFileWriter;
+use parquet::column::writer::{get_column_writer, get_typed_column_writer_mut, ColumnCloseResult};
+use parquet::data_type::{DataType as ParquetType, FloatType, Int32Type};
+use parquet::file::properties::{EnabledStatistics, WriterProperties, WriterPropertiesPtr};
+use parquet::file::writer::{SerializedFileWriter, SerializedPageWriter, TrackedWrite};
+use parquet::schema::types::ColumnDescPtr;
 use parquet::schema::types::ColumnPath;
 use tempfile::NamedTempFile;
 
+use crate::checksum::HashingWriter;
 use crate::features::FEATURE_DIM;
 use crate::shard::{column, AUDIO_SAMPLES, HISTORY, STORED, TARGET};
 
@@ -101,16 +105,6 @@ pub fn arrow_schema() -> Schema {
     .with_metadata(metadata)
 }
 
-fn f32_list(values: Vec<f32>, size: usize) -> ArrayRef {
-    let item = Arc::new(Field::new("item", DataType::Float32, false));
-    Arc::new(FixedSizeListArray::new(
-        item,
-        size as i32,
-        Arc::new(Float32Array::from(values)),
-        None,
-    ))
-}
-
 /// What every row of one recording shares.
 #[derive(Clone, Debug, PartialEq)]
 pub struct RowLabels {
@@ -120,23 +114,14 @@ pub struct RowLabels {
     pub split: String,
 }
 
-/// A record batch of `rows`, each a window with its recording's labels.
-pub fn batch(schema: &SchemaRef, rows: &[(&RowLabels, Window)]) -> RecordBatch {
+/// The label columns of `rows` (corpus, recording, speaker, split, start
+/// frame), as the first fields of `schema`.
+fn label_batch(schema: &SchemaRef, rows: &[(&RowLabels, Window)]) -> RecordBatch {
     let text = |f: &dyn Fn(&RowLabels) -> &str| -> ArrayRef {
         Arc::new(StringArray::from_iter_values(
             rows.iter().map(|(l, _)| f(l)),
         ))
     };
-    let gather = |f: &dyn Fn(&Window) -> &[f32]| -> Vec<f32> {
-        rows.iter()
-            .flat_map(|(_, w)| f(w).iter().copied())
-            .collect()
-    };
-    let audio: Vec<i16> = rows
-        .iter()
-        .flat_map(|(_, w)| w.audio.iter().copied())
-        .collect();
-    let item = Arc::new(Field::new("item", DataType::Int16, false));
     let columns: Vec<ArrayRef> = vec![
         text(&|l| &l.corpus),
         text(&|l| &l.recording),
@@ -145,18 +130,8 @@ pub fn batch(schema: &SchemaRef, rows: &[(&RowLabels, Window)]) -> RecordBatch {
         Arc::new(Int32Array::from_iter_values(
             rows.iter().map(|(_, w)| w.start_frame as i32),
         )),
-        f32_list(gather(&|w| &w.motion), STORED * FEATURE_DIM),
-        f32_list(gather(&|w| &w.wrists), STORED * 6),
-        f32_list(gather(&|w| &w.envelope), 6),
-        f32_list(gather(&|w| &w.body_envelope), 6),
-        Arc::new(FixedSizeListArray::new(
-            item,
-            AUDIO_SAMPLES as i32,
-            Arc::new(Int16Array::from(audio)),
-            None,
-        )),
     ];
-    RecordBatch::try_new(schema.clone(), columns).expect("columns match the shard schema")
+    RecordBatch::try_new(schema.clone(), columns).expect("columns match the label schema")
 }
 
 /// A Parquet file being written under a temporary name beside its target;
@@ -165,23 +140,36 @@ pub fn batch(schema: &SchemaRef, rows: &[(&RowLabels, Window)]) -> RecordBatch {
 ///
 /// Row groups are encoded apart from the file ([`RowGroupEncoder`], on any
 /// thread) and appended in order: a row group's bytes depend only on its
-/// batch, so the file is the same whichever threads encoded it.
+/// rows, so the file is the same whichever threads encoded it.
 pub struct ParquetOut {
     path: PathBuf,
     temp: NamedTempFile,
-    writer: SerializedFileWriter<File>,
+    writer: SerializedFileWriter<HashingWriter<File>>,
     encoder: RowGroupEncoder,
 }
 
-/// Encodes record batches into row groups of one [`ParquetOut`].
+/// Encodes windows into row groups of one [`ParquetOut`].
+///
+/// The label columns go through the Arrow writer. The list columns
+/// (motion, wrists, envelopes, audio) go straight to Parquet's column
+/// writer with their repetition levels laid out at once: the Arrow writer
+/// works those out value by value, which was a tenth of a build (measured).
 pub struct RowGroupEncoder {
     path: PathBuf,
-    schema: SchemaRef,
+    labels: SchemaRef,
     factory: ArrowRowGroupWriterFactory,
+    leaves: Vec<ColumnDescPtr>,
+    props: WriterPropertiesPtr,
+}
+
+/// A column chunk encoded apart from its file.
+enum Chunk {
+    Arrow(ArrowColumnChunk),
+    Parquet(Bytes, ColumnCloseResult),
 }
 
 /// A row group's encoded column chunks, ready to append.
-pub struct EncodedRowGroup(Vec<ArrowColumnChunk>);
+pub struct EncodedRowGroup(Vec<Chunk>);
 
 impl ParquetOut {
     /// Starts `path` with the shard schema plus `metadata`, compressed with
@@ -215,26 +203,27 @@ impl ParquetOut {
         let props = props.build();
         let temp = gestadapt_formats::atomic::temp_beside(path).map_err(io)?;
         let file = temp.as_file().try_clone().map_err(io)?;
-        let schema = Arc::new(schema);
+        let labels = Arc::new(Schema::new(schema.fields()[..LABEL_COLUMNS.len()].to_vec()));
         // The Arrow writer puts the Arrow schema in the footer; its lower
         // half writes the row groups that `RowGroupEncoder` encodes.
-        let (writer, factory) = ArrowWriter::try_new(file, schema.clone(), Some(props))
+        let file = HashingWriter::new(file);
+        let (writer, factory) = ArrowWriter::try_new(file, Arc::new(schema), Some(props))
             .and_then(ArrowWriter::into_serialized_writer)
             .map_err(|source| parquet_error(path, source))?;
+        let leaves = writer.schema_descr().columns().to_vec();
+        let props = writer.properties().clone();
         Ok(ParquetOut {
             path: path.to_path_buf(),
             temp,
             writer,
             encoder: RowGroupEncoder {
                 path: path.to_path_buf(),
-                schema,
+                labels,
                 factory,
+                leaves,
+                props,
             },
         })
-    }
-
-    pub fn schema(&self) -> SchemaRef {
-        self.encoder.schema.clone()
     }
 
     /// What encodes this file's row groups (shared across threads).
@@ -247,80 +236,163 @@ impl ParquetOut {
         self.writer.flushed_row_groups().len()
     }
 
-    /// Writes `batch` as the next row group.
-    pub fn write_row_group(&mut self, batch: &RecordBatch) -> Result<(), ShardError> {
-        let group = self.encoder.encode(self.next_index(), batch)?;
-        self.append(group)
-    }
-
     /// Appends a row group encoded for index [`ParquetOut::next_index`].
     pub fn append(&mut self, group: EncodedRowGroup) -> Result<(), ShardError> {
-        let path = &self.path;
-        let mut row_group = self
-            .writer
-            .next_row_group()
-            .map_err(|source| parquet_error(path, source))?;
+        let error = |source| parquet_error(&self.path, source);
+        let mut row_group = self.writer.next_row_group().map_err(error)?;
         for chunk in group.0 {
-            chunk
-                .append_to_row_group(&mut row_group)
-                .map_err(|source| parquet_error(path, source))?;
+            match chunk {
+                Chunk::Arrow(chunk) => chunk.append_to_row_group(&mut row_group),
+                Chunk::Parquet(bytes, close) => row_group.append_column(&bytes, close),
+            }
+            .map_err(error)?;
         }
-        row_group
-            .close()
-            .map_err(|source| parquet_error(path, source))?;
+        row_group.close().map_err(error)?;
         Ok(())
     }
 
-    /// Closes the file, syncs it and renames it into place.
-    pub fn finish(self) -> Result<(), ShardError> {
+    /// Closes the file and starts syncing it to disk on a thread of its
+    /// own, so that the next shard's encoding does not wait for the disk;
+    /// [`Written::persist`] renames it into place.
+    pub fn finish(self) -> Result<Written, ShardError> {
         let path = self.path;
-        self.writer
-            .close()
-            .map_err(|source| parquet_error(&path, source))?;
+        let (file, sha256) = self
+            .writer
+            .into_inner()
+            .map_err(|source| parquet_error(&path, source))?
+            .finish();
+        drop(file);
+        let temp = self.temp;
+        let sync = std::thread::Builder::new()
+            .name("gestadapt-sync".into())
+            .spawn(move || {
+                let synced = temp.as_file().sync_all();
+                (temp, synced)
+            })
+            .map_err(|source| ShardError::Io {
+                path: path.clone(),
+                source,
+            })?;
+        Ok(Written { path, sha256, sync })
+    }
+}
+
+/// A finished file being synced; dropped without [`Written::persist`], its
+/// temporary file is removed once the sync ends.
+pub struct Written {
+    path: PathBuf,
+    sha256: String,
+    sync: JoinHandle<(NamedTempFile, std::io::Result<()>)>,
+}
+
+impl Written {
+    /// Waits for the sync and renames the file into place; returns its
+    /// sha256 (hex).
+    pub fn persist(self) -> Result<String, ShardError> {
+        let path = self.path;
         let io = |source| ShardError::Io {
             path: path.clone(),
             source,
         };
-        self.temp.as_file().sync_all().map_err(io)?;
-        self.temp.persist(&path).map_err(|e| io(e.error))?;
-        Ok(())
+        let (temp, synced) = self.sync.join().map_err(|_| ShardError::Invalid {
+            path: path.clone(),
+            message: "the thread syncing it panicked".into(),
+        })?;
+        synced.map_err(io)?;
+        temp.persist(&path).map_err(|e| io(e.error))?;
+        Ok(self.sha256)
     }
 }
 
 impl RowGroupEncoder {
-    /// Encodes `batch` (of the file's schema) as row group `index`, as the
-    /// Arrow writer would.
-    pub fn encode(&self, index: usize, batch: &RecordBatch) -> Result<EncodedRowGroup, ShardError> {
+    /// Encodes `rows` as row group `index`.
+    pub fn encode(
+        &self,
+        index: usize,
+        rows: &[(&RowLabels, Window)],
+    ) -> Result<EncodedRowGroup, ShardError> {
         let error = |source| parquet_error(&self.path, source);
-        let mut writers = self.factory.create_column_writers(index).map_err(error)?;
-        // Every column of the shard schema is one Parquet leaf.
-        if writers.len() != batch.num_columns() {
-            return Err(ShardError::Invalid {
-                path: self.path.clone(),
-                message: format!(
-                    "a batch of {} columns for {} leaves",
-                    batch.num_columns(),
-                    writers.len()
-                ),
-            });
-        }
-        for ((field, column), writer) in self
-            .schema
+        let mut chunks = Vec::with_capacity(self.leaves.len());
+        let labels = label_batch(&self.labels, rows);
+        // One writer per leaf; those past the labels are left unused.
+        let writers = self.factory.create_column_writers(index).map_err(error)?;
+        for ((field, column), mut writer) in self
+            .labels
             .fields()
             .iter()
-            .zip(batch.columns())
-            .zip(&mut writers)
+            .zip(labels.columns())
+            .zip(writers)
         {
             for leaf in compute_leaves(field, column).map_err(error)? {
                 writer.write(&leaf).map_err(error)?;
             }
+            chunks.push(Chunk::Arrow(writer.close().map_err(error)?));
         }
-        let chunks = writers
-            .into_iter()
-            .map(|w| w.close())
-            .collect::<Result<_, _>>()
-            .map_err(error)?;
+        let floats = |f: &dyn Fn(&Window) -> &[f32]| -> Vec<f32> {
+            rows.iter()
+                .flat_map(|(_, w)| f(w).iter().copied())
+                .collect()
+        };
+        let lists = [
+            (floats(&|w| &w.motion), STORED * FEATURE_DIM),
+            (floats(&|w| &w.wrists), STORED * 6),
+            (floats(&|w| &w.envelope), 6),
+            (floats(&|w| &w.body_envelope), 6),
+        ];
+        let mut leaf = LABEL_COLUMNS.len();
+        for (values, size) in &lists {
+            chunks.push(self.list::<FloatType>(leaf, values, *size, rows.len())?);
+            leaf += 1;
+        }
+        // Parquet stores int16 as INT32 (annotated INT(16, signed)).
+        let audio: Vec<i32> = rows
+            .iter()
+            .flat_map(|(_, w)| w.audio.iter().map(|&s| s as i32))
+            .collect();
+        chunks.push(self.list::<Int32Type>(leaf, &audio, AUDIO_SAMPLES, rows.len())?);
         Ok(EncodedRowGroup(chunks))
+    }
+
+    /// Leaf `leaf`, a fixed-size list of `size` values in each of `rows`
+    /// rows, none of them null.
+    fn list<T: ParquetType>(
+        &self,
+        leaf: usize,
+        values: &[T::T],
+        size: usize,
+        rows: usize,
+    ) -> Result<Chunk, ShardError> {
+        let descr = self.leaves[leaf].clone();
+        if values.len() != size * rows {
+            return Err(ShardError::Invalid {
+                path: self.path.clone(),
+                message: format!(
+                    "column {}: {} values in {rows} rows of {size}",
+                    descr.path(),
+                    values.len()
+                ),
+            });
+        }
+        // Every value is present (the top definition level), and the first
+        // of each row starts a new record (repetition level 0).
+        let def = vec![descr.max_def_level(); values.len()];
+        let mut rep = vec![descr.max_rep_level(); values.len()];
+        for first in rep.iter_mut().step_by(size) {
+            *first = 0;
+        }
+        let error = |source| parquet_error(&self.path, source);
+        let mut sink = TrackedWrite::new(Vec::new());
+        let mut writer = get_column_writer(
+            descr,
+            self.props.clone(),
+            Box::new(SerializedPageWriter::new(&mut sink)),
+        );
+        get_typed_column_writer_mut::<T>(&mut writer)
+            .write_batch(values, Some(&def), Some(&rep))
+            .map_err(error)?;
+        let close = writer.close().map_err(error)?;
+        let bytes = sink.into_inner().map_err(error)?;
+        Ok(Chunk::Parquet(Bytes::from(bytes), close))
     }
 }
 
