@@ -690,7 +690,7 @@ mod tests {
                 match i % 997 {
                     0 => i16::MIN,
                     1 => i16::MAX,
-                    _ => ((state as i32 % amplitude) as i16),
+                    _ => (state as i32 % amplitude) as i16,
                 }
             })
             .collect();
