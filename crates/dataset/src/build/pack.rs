@@ -1,11 +1,12 @@
 //! The final pass of a build: packs the per-recording spills into shards
 //! of the configured size, per split, in recording-id order. Shard k of a
 //! split holds that split's windows [k·R, (k+1)·R); its row groups are cut
-//! at fixed offsets and each is handed to the writer as one batch, so the
-//! bytes depend only on the windows and the config — not on how recordings
-//! were scheduled — and a shard's row groups are encoded in parallel. Windows come from a
-//! [`WindowSource`]: the build's spills, or windows made without native
-//! recordings (constructed test builds, the stats benchmark).
+//! at fixed offsets and each is encoded on its own, so the bytes depend
+//! only on the windows and the config — not on how recordings were
+//! scheduled — and a shard's row groups are encoded in parallel. Windows
+//! come from a [`WindowSource`]: the build's spills, or windows made
+//! without native recordings (constructed test builds, the stats
+//! benchmark).
 
 use std::collections::HashMap;
 use std::ops::Range;
