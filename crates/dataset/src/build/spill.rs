@@ -9,10 +9,11 @@
 //!
 //! Spills are not compressed or Parquet-encoded: each is written once and
 //! read once, and doing either cost a third of a build (measured). Nor are
-//! they synced to disk, which cost an eighth of a build (measured): a spill
-//! that a crash left incomplete fails [`records_intact`] and is rebuilt. The
-//! build removes them once its shards and `build.json` are written; a part
-//! build keeps them for `merge`.
+//! they synced to disk: a 17 s build spent 2.0 s in `fsync`, 231 of its 237
+//! calls on spills (measured). A spill that a crash left incomplete fails
+//! [`records_intact`] and is rebuilt. The build removes them once its
+//! shards and `build.json` are written; a part build keeps them for
+//! `merge`.
 
 use std::fs::File;
 use std::io::{self, BufWriter, Read, Seek, SeekFrom, Write};
