@@ -110,7 +110,10 @@ def run(bench, kind, env, beside):
         runs.append(bench.start(kind, env, "timed2"))
     times = [bench.time_of(kind, proc, started) for proc, started in runs]
     for o in others:
-        os.killpg(o.pid, 9) if beside in ("build", "train") else o.kill()
+        if beside in ("build", "train"):
+            os.killpg(o.pid, 9)  # the loop and the run it started
+        else:
+            o.kill()
         o.wait()
     return times
 

@@ -138,16 +138,15 @@ fn shards_are_byte_identical_across_thread_counts_runs_and_parts() {
     }
     // A spill whose record did not reach the disk (spills are not synced)
     // is rebuilt on a rerun, not reused; the others are.
-    let spill = std::fs::read_dir(parts[0].join("spill"))
+    let spills: Vec<PathBuf> = std::fs::read_dir(parts[0].join("spill"))
         .unwrap()
         .flatten()
         .map(|e| e.path())
-        .find(|p| p.extension().is_some_and(|x| x == "spill"))
-        .unwrap();
-    let mut bytes = std::fs::read(&spill).unwrap();
-    let spills = std::fs::read_dir(parts[0].join("spill")).unwrap().count() as u64;
+        .filter(|p| p.extension().is_some_and(|x| x == "spill"))
+        .collect();
+    let mut bytes = std::fs::read(&spills[0]).unwrap();
     bytes[1000] ^= 0x40;
-    std::fs::write(&spill, &bytes).unwrap();
+    std::fs::write(&spills[0], &bytes).unwrap();
     let o = run_build(
         &scans,
         &split,
@@ -157,7 +156,11 @@ fn shards_are_byte_identical_across_thread_counts_runs_and_parts() {
     );
     let summary = json(&o);
     assert_eq!(summary["built"], 1, "{summary}");
-    assert_eq!(summary["reused"].as_u64(), Some(spills - 1), "{summary}");
+    assert_eq!(
+        summary["reused"].as_u64(),
+        Some(spills.len() as u64 - 1),
+        "{summary}"
+    );
     let merged = dir.path().join("merged");
     let o = gestadapt(&[
         "-q",

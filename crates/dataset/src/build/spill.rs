@@ -73,16 +73,8 @@ impl SpillWriter {
 
     /// Appends one window's record.
     pub fn push(&mut self, w: &Window) -> io::Result<()> {
-        let shapes = [
-            (w.motion.len(), STORED * FEATURE_DIM),
-            (w.wrists.len(), STORED * 6),
-            (w.audio.len(), AUDIO_SAMPLES),
-        ];
-        if let Some((got, want)) = shapes.into_iter().find(|(got, want)| got != want) {
-            return Err(io::Error::new(
-                io::ErrorKind::InvalidInput,
-                format!("a window of {got} values where a record holds {want}"),
-            ));
+        if let Some(message) = w.shape_error() {
+            return Err(io::Error::new(io::ErrorKind::InvalidInput, message));
         }
         let r = &mut self.record;
         let mut at = 0;
@@ -236,6 +228,41 @@ mod tests {
                 .map(|i| (i as i32 - 20_000) as i16)
                 .collect(),
         }
+    }
+
+    #[test]
+    fn a_window_of_the_wrong_shape_is_refused_by_the_spill_and_the_shard() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut short = window(0);
+        short.audio.pop();
+        let mut out = SpillWriter::create(&dir.path().join("r.spill")).unwrap();
+        let e = out.push(&short).unwrap_err();
+        assert_eq!(e.kind(), io::ErrorKind::InvalidInput);
+        assert!(e.to_string().contains("audio of 36265 values"), "{e}");
+
+        // A long motion beside a short one: the column's total is right,
+        // but the rows are not.
+        let (mut long, mut cut) = (window(1), window(2));
+        long.motion.push(0.0);
+        cut.motion.pop();
+        let labels = crate::shard::writer::RowLabels {
+            corpus: "c".into(),
+            recording: "r".into(),
+            speaker: "s".into(),
+            split: "train".into(),
+        };
+        let path = dir.path().join("s.parquet");
+        let shard = crate::shard::writer::ParquetOut::create(&path, Default::default(), 1).unwrap();
+        let rows = [(&labels, window(0)), (&labels, long), (&labels, cut)];
+        let Err(e) = shard.encoder().encode(0, &rows) else {
+            panic!("a misshapen row encoded");
+        };
+        let e = e.to_string();
+        assert!(
+            e.contains("row 1 of row group 0: a window's motion of 4183"),
+            "{e}"
+        );
+        assert!(shard.encoder().encode(0, &rows[..1]).is_ok());
     }
 
     #[test]

@@ -50,6 +50,23 @@ pub struct Window {
     pub audio: Vec<i16>,
 }
 
+impl Window {
+    /// Why the window's arrays cannot be a shard row (their lengths), if
+    /// they cannot.
+    pub fn shape_error(&self) -> Option<String> {
+        [
+            ("motion", self.motion.len(), STORED * FEATURE_DIM),
+            ("wrists", self.wrists.len(), STORED * 6),
+            ("audio", self.audio.len(), AUDIO_SAMPLES),
+        ]
+        .into_iter()
+        .find(|(_, got, want)| got != want)
+        .map(|(name, got, want)| {
+            format!("a window's {name} of {got} values, where a row holds {want}")
+        })
+    }
+}
+
 /// Version stamped in every shard's `gestadapt.schema` key.
 pub const SCHEMA_VERSION: &str = "gestadapt.shard/1";
 
@@ -311,6 +328,15 @@ impl RowGroupEncoder {
         index: usize,
         rows: &[(&RowLabels, Window)],
     ) -> Result<EncodedRowGroup, ShardError> {
+        let invalid = |message: String| ShardError::Invalid {
+            path: self.path.clone(),
+            message,
+        };
+        for (k, (_, window)) in rows.iter().enumerate() {
+            if let Some(message) = window.shape_error() {
+                return Err(invalid(format!("row {k} of row group {index}: {message}")));
+            }
+        }
         let error = |source| parquet_error(&self.path, source);
         let mut chunks = Vec::with_capacity(self.leaves.len());
         let labels = label_batch(&self.labels, rows);
@@ -354,7 +380,7 @@ impl RowGroupEncoder {
     }
 
     /// Leaf `leaf`, a fixed-size list of `size` values in each of `rows`
-    /// rows, none of them null.
+    /// rows (`values` holds them all), none of them null.
     fn list<T: ParquetType>(
         &self,
         leaf: usize,
@@ -363,16 +389,8 @@ impl RowGroupEncoder {
         rows: usize,
     ) -> Result<Chunk, ShardError> {
         let descr = self.leaves[leaf].clone();
-        if values.len() != size * rows {
-            return Err(ShardError::Invalid {
-                path: self.path.clone(),
-                message: format!(
-                    "column {}: {} values in {rows} rows of {size}",
-                    descr.path(),
-                    values.len()
-                ),
-            });
-        }
+        // `encode` checked every window's shape.
+        debug_assert_eq!(values.len(), size * rows, "{}", descr.path());
         // Every value is present (the top definition level), and the first
         // of each row starts a new record (repetition level 0).
         let def = vec![descr.max_def_level(); values.len()];
